@@ -1,0 +1,85 @@
+"""Argument checks that produce one kind of message everywhere.
+
+Messages read as scikit-learn's do: "The 'roughness' parameter of GGX must be in [0, 1]; got 1.7."
+Every check raises ``ValueError`` (a subclass, :class:`ApproxlabError`, so the CLI can tell our own
+input errors from bugs) naming the argument, the value and what is allowed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from typing import Any
+
+import numpy as np
+
+
+class ApproxlabError(ValueError):
+    """Bad input to approxlab. The CLI turns it into a one-line message and exit code 2."""
+
+
+def _subject(name: str, owner: str | None) -> str:
+    return f"The '{name}' parameter of {owner}" if owner else f"The '{name}' parameter"
+
+
+def _show(value: Any) -> str:
+    arr = np.asarray(value) if not isinstance(value, str) else None
+    if arr is not None and arr.ndim > 0:
+        finite = arr[np.isfinite(arr)] if np.issubdtype(arr.dtype, np.number) else arr
+        bad = arr.size - finite.size
+        if bad:
+            return f"an array with {bad} non-finite value(s)"
+        return f"an array with values in [{finite.min():g}, {finite.max():g}]"
+    return repr(value) if isinstance(value, str) else f"{value}"
+
+
+def check_range(
+    name: str,
+    value: Any,
+    low: float,
+    high: float,
+    *,
+    owner: str | None = None,
+    low_open: bool = False,
+    high_open: bool = False,
+) -> Any:
+    """Raise unless every element of ``value`` is finite and inside the interval."""
+    arr = np.asarray(value, dtype=float)
+    lo_ok = arr > low if low_open else arr >= low
+    hi_ok = arr < high if high_open else arr <= high
+    if not (np.all(np.isfinite(arr)) and np.all(lo_ok & hi_ok)):
+        interval = f"{'(' if low_open else '['}{low:g}, {high:g}{')' if high_open else ']'}"
+        raise ApproxlabError(f"{_subject(name, owner)} must be in {interval}; got {_show(value)}.")
+    return value
+
+
+def check_positive_int(name: str, value: Any, *, owner: str | None = None, minimum: int = 1) -> int:
+    """Raise unless ``value`` is an integer >= ``minimum``."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
+        raise ApproxlabError(
+            f"{_subject(name, owner)} must be an integer >= {minimum}; got {_show(value)}."
+        )
+    return int(value)
+
+
+def check_choice(name: str, value: Any, allowed: Iterable[str], *, owner: str | None = None) -> str:
+    """Raise unless ``value`` is one of ``allowed``."""
+    allowed = list(allowed)
+    if value not in allowed:
+        choices = ", ".join(repr(a) for a in allowed)
+        raise ApproxlabError(f"{_subject(name, owner)} must be one of {choices}; got {_show(value)}.")
+    return value
+
+
+def check_directions(name: str, value: Any, *, owner: str | None = None) -> np.ndarray:
+    """Return ``value`` as a float64 array of shape (..., 3) with finite entries, or raise."""
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.ndim == 0 or arr.shape[-1] != 3:
+        raise ApproxlabError(
+            f"{_subject(name, owner)} must be an array of directions of shape (..., 3); "
+            f"got shape {arr.shape}."
+        )
+    if not np.all(np.isfinite(arr)):
+        raise ApproxlabError(
+            f"{_subject(name, owner)} must contain finite directions; got {_show(arr)}."
+        )
+    return arr
