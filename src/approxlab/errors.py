@@ -66,7 +66,9 @@ def check_choice(name: str, value: Any, allowed: Iterable[str], *, owner: str | 
     allowed = list(allowed)
     if value not in allowed:
         choices = ", ".join(repr(a) for a in allowed)
-        raise ApproxlabError(f"{_subject(name, owner)} must be one of {choices}; got {_show(value)}.")
+        raise ApproxlabError(
+            f"{_subject(name, owner)} must be one of {choices}; got {_show(value)}."
+        )
     return value
 
 

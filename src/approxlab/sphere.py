@@ -75,9 +75,7 @@ def to_local(w: np.ndarray, n: np.ndarray) -> np.ndarray:
 def to_world(w_local: np.ndarray, n: np.ndarray) -> np.ndarray:
     """Inverse of :func:`to_local`."""
     t, b = orthonormal_basis(n)
-    return (
-        w_local[..., 0:1] * t + w_local[..., 1:2] * b + w_local[..., 2:3] * np.asarray(n, float)
-    )
+    return w_local[..., 0:1] * t + w_local[..., 1:2] * b + w_local[..., 2:3] * np.asarray(n, float)
 
 
 def sobol_points(n: int, dim: int = 2, *, seed: int = 0) -> np.ndarray:
