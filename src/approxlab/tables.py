@@ -67,12 +67,14 @@ def tabulate(
     path: str | os.PathLike[str] | None = None,
     cache_dir: str | os.PathLike[str] | None = None,
     name: str = "table",
+    var_attrs: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> xr.Dataset:
     """Evaluate ``fn(**domain.grid())`` (a dict of arrays of the domain's shape) into a Dataset.
 
     ``config`` must describe everything that decides the values (the domain is added to it);
     its hash names the cached file ``cache_dir/{name}-{hash}.nc``, reused when present. With
-    ``path`` the table is also written there.
+    ``path`` the table is also written there. ``var_attrs`` adds attributes (units, long names)
+    per variable.
     """
     full_config = {"name": name, "domain": domain.to_dict(), **config}
     key = config_hash(full_config)
@@ -93,6 +95,7 @@ def tabulate(
                 f"{domain.shape}."
             )
         ds[var] = (domain.names, arr)
+        ds[var].attrs.update((var_attrs or {}).get(var, {}))
     if cached is not None:
         write_dataset(ds, cached)
     if path is not None:

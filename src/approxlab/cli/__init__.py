@@ -14,7 +14,7 @@ import typer
 
 from ..errors import ApproxlabError
 
-COMMAND_MODULES = ["acquire", "demo"]
+COMMAND_MODULES = ["acquire", "run"]
 
 app = typer.Typer(
     name="approxlab",

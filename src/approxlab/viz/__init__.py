@@ -1,0 +1,1 @@
+"""Pictures of tables, fits and renders (matplotlib PNG; interactive HTML where useful)."""
