@@ -1,0 +1,1 @@
+"""Ground truth to approximate: the GGX microfacet lobe, its samplers and its integrals."""
