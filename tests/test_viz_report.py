@@ -39,7 +39,7 @@ def test_report_is_self_contained(tmp_path):
     # browser test checks the requests themselves).
     markup = re.sub(r"<script>.*?</script>", "", text, flags=re.S)
     assert not re.search(r"""(src|href)\s*=\s*["']?(https?:)?//""", markup)
-    assert text.count("data:image/png;base64,") == 3
+    assert markup.count("data:image/png;base64,") == 3
     assert "0.1235" in text
 
 
