@@ -7,7 +7,6 @@ from typing import Annotated
 
 import typer
 
-from ..acquire import acquire_albedo, acquire_dfg, check_acquire_args
 from .progress import progress_bar
 
 _RSIZE = typer.Option("--roughness-size", help="Cells along perceptual roughness r (alpha = r^2).")
@@ -31,6 +30,8 @@ def register(app: typer.Typer) -> None:
         seed: Annotated[int, _SEED] = 0,
     ) -> None:
         """Directional albedo E(mu, alpha) of the GGX lobe (F = 1): variable `albedo`."""
+        from ..acquire import acquire_albedo, check_acquire_args
+
         check_acquire_args(roughness_size, cos_size, samples, g2)
         with progress_bar() as bar:
             task = bar.add_task("albedo", total=roughness_size)
@@ -55,6 +56,8 @@ def register(app: typer.Typer) -> None:
         seed: Annotated[int, _SEED] = 0,
     ) -> None:
         """Split-sum DFG pair: variables `scale` and `bias` (int f F = f0 scale + bias)."""
+        from ..acquire import acquire_dfg, check_acquire_args
+
         check_acquire_args(roughness_size, cos_size, samples, g2)
         with progress_bar() as bar:
             task = bar.add_task("dfg", total=roughness_size)
