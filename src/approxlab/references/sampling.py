@@ -50,7 +50,8 @@ def _polar(cos_theta: np.ndarray, phi: np.ndarray) -> np.ndarray:
 # ---------------------------------------------------------------------------------------------
 
 
-def _sample_vndf(v: np.ndarray, alpha: np.ndarray, u: np.ndarray) -> np.ndarray:
+def _sample_visible_normal(v: np.ndarray, alpha: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Microfacet normals h with density D_v(h) (for v_z > 0; see the derivation above)."""
     alpha = alpha[..., None]
     vh = normalize(np.concatenate([alpha * v[..., :2], v[..., 2:]], -1))
     lensq = vh[..., 0] ** 2 + vh[..., 1] ** 2
@@ -67,10 +68,11 @@ def _sample_vndf(v: np.ndarray, alpha: np.ndarray, u: np.ndarray) -> np.ndarray:
     t2 = (1.0 - s) * np.sqrt(np.maximum(0.0, 1.0 - t1 * t1)) + s * t2
     t3 = np.sqrt(np.maximum(0.0, 1.0 - t1 * t1 - t2 * t2))
     nh = t1[..., None] * t1_axis + t2[..., None] * t2_axis + t3[..., None] * vh
-    h = normalize(
-        np.concatenate([alpha * nh[..., :2], np.maximum(0.0, nh[..., 2:])], -1)
-    )  # un-stretch
-    l = reflect(v, h)
+    return normalize(np.concatenate([alpha * nh[..., :2], np.maximum(0.0, nh[..., 2:])], -1))
+
+
+def _sample_vndf(v: np.ndarray, alpha: np.ndarray, u: np.ndarray) -> np.ndarray:
+    l = reflect(v, _sample_visible_normal(v, alpha, u))
     return np.where((v[..., 2] > 0)[..., None], l, 0.0)
 
 
