@@ -1,0 +1,318 @@
+"""Executors: where the cells of a domain sweep are fitted (this process, local processes, Dask).
+
+An executor runs ``problem.fit_cell(coords, hint, seed)`` for the cells the sweep submits and hands
+the results back in completion order, each tagged with the key the sweep gave it. The sweep decides
+what to submit and when (continuation chains submit a cell only once its neighbour is done), so an
+executor needs no knowledge of domains or chains, and the table cannot depend on which executor ran
+it: every input of a fit (coordinates, hint, seed) is fixed by the sweep, never by the worker.
+
+The problem is shipped to each worker once per sweep (a pool initializer locally, a broadcast
+``scatter`` on Dask), not once per cell.
+
+Lifecycle: ``start(problem)`` before a sweep, ``submit``/``next_completed`` during it, ``stop()``
+after it (cancels what is still pending), ``close()`` when the executor is no longer needed (an
+executor is a context manager and may serve several sweeps).
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import logging
+import multiprocessing
+import os
+import signal
+from abc import ABC, abstractmethod
+from collections import deque
+from typing import Any, Protocol
+
+import numpy as np
+
+from ..errors import ApproxlabError, check_positive_int
+from .result import CellResult
+
+
+class CellProblem(Protocol):
+    """What a sweep fits (see the contract in :mod:`approxlab.fitting.result`)."""
+
+    param_names: tuple[str, ...]
+
+    def fit_cell(
+        self, coords: dict[str, float], hint: np.ndarray | None, seed: int
+    ) -> CellResult: ...
+
+
+def available_cores() -> int:
+    """Cores this process may run on (the affinity mask, not the machine's total)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+def _fit(problem: CellProblem, coords: dict[str, float], hint: Any, seed: int) -> CellResult:
+    result = problem.fit_cell(coords, hint, seed)
+    if not isinstance(result, CellResult):
+        raise TypeError(
+            f"{type(problem).__name__}.fit_cell must return a CellResult; got {type(result)}."
+        )
+    return result
+
+
+class Executor(ABC):
+    """Runs cell fits of one problem at a time; results come back as they finish."""
+
+    #: How many cells can run at once (the sweep uses it only for reporting).
+    workers: int
+
+    @abstractmethod
+    def start(self, problem: CellProblem) -> None:
+        """Make ``problem`` available to the workers (before the first ``submit``)."""
+
+    @abstractmethod
+    def submit(
+        self, key: int, coords: dict[str, float], hint: np.ndarray | None, seed: int
+    ) -> None:
+        """Queue one cell fit, tagged with ``key``."""
+
+    @abstractmethod
+    def next_completed(self) -> tuple[int, CellResult]:
+        """Block until some submitted cell is done; return (its key, its result).
+
+        A fit that raised re-raises here.
+        """
+
+    @property
+    @abstractmethod
+    def pending(self) -> int:
+        """Submitted cells not yet returned by :meth:`next_completed`."""
+
+    @abstractmethod
+    def stop(self) -> None:
+        """Drop pending work and the problem (after a sweep, finished or not)."""
+
+    def close(self) -> None:
+        """Release the workers for good."""
+        self.stop()
+
+    def __enter__(self) -> Executor:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+# --- local processes ---------------------------------------------------------------------------
+
+_WORKER_PROBLEM: CellProblem | None = None
+
+
+def _install_problem(problem: CellProblem) -> None:
+    """Pool initializer: keep the problem in the worker, and leave Ctrl-C to the parent."""
+    global _WORKER_PROBLEM
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _WORKER_PROBLEM = problem
+
+
+def _fit_installed(coords: dict[str, float], hint: Any, seed: int) -> CellResult:
+    assert _WORKER_PROBLEM is not None, "the pool initializer did not run"
+    return _fit(_WORKER_PROBLEM, coords, hint, seed)
+
+
+class LocalExecutor(Executor):
+    """Local worker processes (default: one per available core); ``workers=1`` runs in-process.
+
+    Processes start with the ``forkserver`` method: safe when the parent holds threads (a Dask
+    client, a GUI), and cheap, since each worker forks from a server that is already running.
+    In-process runs fit the cells in submission order, which is all the determinism needs.
+    """
+
+    def __init__(self, workers: int | None = None, *, start_method: str = "forkserver") -> None:
+        self.workers = (
+            available_cores() if workers is None else check_positive_int("workers", workers)
+        )
+        if start_method not in multiprocessing.get_all_start_methods():
+            allowed = ", ".join(repr(m) for m in multiprocessing.get_all_start_methods())
+            raise ApproxlabError(
+                f"The 'start_method' parameter of LocalExecutor must be one of {allowed}; "
+                f"got {start_method!r}."
+            )
+        self.start_method = start_method
+        self._problem: CellProblem | None = None
+        self._pool: cf.ProcessPoolExecutor | None = None
+        self._futures: dict[cf.Future[CellResult], int] = {}
+        self._queue: deque[tuple[int, dict[str, float], Any, int]] = deque()
+
+    def __repr__(self) -> str:
+        return f"LocalExecutor(workers={self.workers})"
+
+    def start(self, problem: CellProblem) -> None:
+        self.stop()
+        self._problem = problem
+        if self.workers > 1:
+            self._pool = cf.ProcessPoolExecutor(
+                max_workers=self.workers,
+                mp_context=multiprocessing.get_context(self.start_method),
+                initializer=_install_problem,
+                initargs=(problem,),
+            )
+
+    def submit(
+        self, key: int, coords: dict[str, float], hint: np.ndarray | None, seed: int
+    ) -> None:
+        if self._problem is None:
+            raise RuntimeError("LocalExecutor.submit called before start(problem)")
+        if self._pool is None:
+            self._queue.append((key, coords, hint, seed))
+        else:
+            self._futures[self._pool.submit(_fit_installed, coords, hint, seed)] = key
+
+    def next_completed(self) -> tuple[int, CellResult]:
+        if self._pool is None:
+            if not self._queue:
+                raise RuntimeError("next_completed called with nothing pending")
+            key, coords, hint, seed = self._queue.popleft()
+            assert self._problem is not None
+            return key, _fit(self._problem, coords, hint, seed)
+        if not self._futures:
+            raise RuntimeError("next_completed called with nothing pending")
+        done, _ = cf.wait(self._futures, return_when=cf.FIRST_COMPLETED)
+        future = min(done, key=self._futures.__getitem__)  # any done one; min keeps it stable
+        key = self._futures.pop(future)
+        return key, future.result()
+
+    @property
+    def pending(self) -> int:
+        return len(self._queue) + len(self._futures)
+
+    def stop(self) -> None:
+        self._queue.clear()
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+        self._futures.clear()
+        self._problem = None
+
+
+# --- Dask distributed ----------------------------------------------------------------------------
+
+
+def _fit_dask(problem: CellProblem, coords: dict[str, float], hint: Any, seed: int) -> CellResult:
+    return _fit(problem, coords, hint, seed)
+
+
+class DaskExecutor(Executor):
+    """A Dask distributed cluster: an existing scheduler (``address="tcp://HOST:PORT"``) or a
+    LocalCluster of ``n_workers`` single-threaded worker processes started (and closed) here.
+
+    The workers must be able to import the problem's module (install approxlab on them).
+    """
+
+    def __init__(self, address: str | None = None, *, n_workers: int | None = None) -> None:
+        from distributed import Client, LocalCluster
+
+        self._cluster = None
+        if address is None:
+            n = (
+                available_cores()
+                if n_workers is None
+                else check_positive_int("n_workers", n_workers)
+            )
+            self._cluster = LocalCluster(
+                n_workers=n,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                silence_logs=logging.ERROR,
+            )
+            self._client = Client(self._cluster)
+        else:
+            if n_workers is not None:
+                raise ApproxlabError(
+                    "The 'n_workers' parameter of DaskExecutor applies only to a LocalCluster "
+                    f"(address=None); got n_workers={n_workers} with address={address!r}."
+                )
+            if not isinstance(address, str) or "://" not in address:
+                raise ApproxlabError(
+                    f"The 'scheduler' address must look like 'tcp://HOST:PORT'; got {address!r}."
+                )
+            try:
+                self._client = Client(address, timeout="10s")
+            except (OSError, TimeoutError) as exc:
+                raise ApproxlabError(
+                    f"Could not connect to the Dask scheduler at {address!r}: {exc}"
+                ) from None
+        self.address = self._client.scheduler.address
+        self.workers = max(1, sum(self._client.nthreads().values()))
+        self._problem_future: Any = None
+        self._keys: dict[str, int] = {}
+        self._completed: Any = None
+
+    def __repr__(self) -> str:
+        return f"DaskExecutor(address={self.address!r}, workers={self.workers})"
+
+    def start(self, problem: CellProblem) -> None:
+        from distributed import as_completed
+
+        self.stop()
+        [self._problem_future] = self._client.scatter([problem], broadcast=True, hash=False)
+        self._completed = as_completed()
+
+    def submit(
+        self, key: int, coords: dict[str, float], hint: np.ndarray | None, seed: int
+    ) -> None:
+        if self._problem_future is None:
+            raise RuntimeError("DaskExecutor.submit called before start(problem)")
+        future = self._client.submit(
+            _fit_dask, self._problem_future, coords, hint, seed, pure=False, retries=0
+        )
+        self._keys[future.key] = key
+        self._completed.add(future)
+
+    def next_completed(self) -> tuple[int, CellResult]:
+        if not self._keys:
+            raise RuntimeError("next_completed called with nothing pending")
+        future = next(self._completed)
+        key = self._keys.pop(future.key)
+        result = future.result()
+        future.release()
+        return key, result
+
+    @property
+    def pending(self) -> int:
+        return len(self._keys)
+
+    def stop(self) -> None:
+        if self._completed is not None:
+            futures = list(self._completed.futures)
+            self._completed.clear()
+            if futures:
+                self._client.cancel(futures)
+            self._completed = None
+        if self._problem_future is not None:
+            self._problem_future.release()
+            self._problem_future = None
+        self._keys.clear()
+
+    def close(self) -> None:
+        self.stop()
+        self._client.close()
+        if self._cluster is not None:
+            self._cluster.close()
+
+
+def make_executor(workers: int | None = None, scheduler: str | None = None) -> Executor:
+    """The executor the CLI's ``--workers N`` / ``--scheduler ADDR`` ask for.
+
+    ``scheduler=None``: local processes (``workers`` of them, default all cores); ``"local"``: a
+    Dask LocalCluster with ``workers`` processes; any other value is a scheduler address.
+    """
+    if scheduler is None:
+        return LocalExecutor(workers)
+    if scheduler == "local":
+        return DaskExecutor(n_workers=workers)
+    if workers is not None:
+        raise ApproxlabError(
+            "The 'workers' option does not apply to a remote Dask scheduler (the cluster decides); "
+            f"got workers={workers} with scheduler={scheduler!r}."
+        )
+    return DaskExecutor(scheduler)

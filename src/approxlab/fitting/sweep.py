@@ -1,0 +1,208 @@
+"""Domain sweeps: fit a cell problem at every cell of a Domain and collect a FitTable.
+
+Reproducibility. Everything a cell's fit sees is fixed by the sweep, never by the executor: its
+coordinates, its seed and its hint. The seed of the cell with flat (C-order) index i is the first
+32-bit word of ``numpy.random.SeedSequence(seed, spawn_key=(i,))``, which is exactly the i-th child
+of ``SeedSequence(seed).spawn(n)``: independent streams per cell that depend on (seed, i) only.
+With continuation along an axis, the cells sharing all other coordinates form a chain traversed
+along that axis; a chain's cell is submitted only once its predecessor is done, with the
+predecessor's fitted parameters as ``hint``, and the chains run in parallel. So the table is
+bit-identical for any executor, worker count and completion order (and after a resume, since
+checkpoints store parameters exactly).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+from ..domain import Domain
+from ..errors import ApproxlabError, check_choice
+from ..provenance import canonical_json, config_hash
+from .checkpoint import Checkpoint
+from .executors import CellProblem, Executor, LocalExecutor
+from .result import CellResult
+from .table import assemble, check_param_names
+
+DIRECTIONS = ("ascending", "descending")
+
+#: ``progress(done, total)`` after every finished cell (and once at the start, counting the cells
+#: a resumed checkpoint already holds).
+Progress = Callable[[int, int], None]
+
+
+def cell_seed(seed: int, flat_index: int) -> int:
+    """The seed of one cell: depends on the sweep's seed and the cell's flat index only."""
+    sequence = np.random.SeedSequence(seed, spawn_key=(int(flat_index),))
+    return int(sequence.generate_state(1, dtype=np.uint32)[0])
+
+
+def chains(
+    domain: Domain, continuation: str | None, direction: str = "ascending"
+) -> list[list[int]]:
+    """Flat cell indices grouped into chains fitted in order (singletons without continuation).
+
+    With ``continuation="cos_theta"`` each chain walks the cos_theta axis (ascending or descending
+    in index) at fixed values of the other axes. Chains are listed in C order of their first cell.
+    """
+    flat = np.arange(domain.size).reshape(domain.shape)
+    if continuation is None:
+        return [[int(i)] for i in flat.ravel()]
+    axis = domain.names.index(domain[continuation].name)
+    lines = np.moveaxis(flat, axis, -1).reshape(-1, domain.shape[axis])
+    if direction == "descending":
+        lines = lines[:, ::-1]
+    return [[int(i) for i in line] for line in lines]
+
+
+def _problem_config(problem: CellProblem, config: Mapping[str, Any] | None) -> Any:
+    if config is None:
+        config = getattr(problem, "config", None)
+        if callable(config):
+            config = config()
+    if not isinstance(config, Mapping):
+        raise ApproxlabError(
+            "The 'config' parameter of sweep must describe the problem (a JSON-serializable "
+            f"mapping), or the problem must have a 'config' mapping; {type(problem).__name__} "
+            "has none."
+        )
+    try:
+        canonical_json(config)
+    except (TypeError, ValueError) as exc:
+        raise ApproxlabError(f"The 'config' of the sweep is not JSON-serializable: {exc}") from None
+    return dict(config)
+
+
+def sweep_config(
+    problem: CellProblem,
+    domain: Domain,
+    *,
+    seed: int,
+    continuation: str | None,
+    direction: str,
+    config: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """What decides a sweep's table (its hash keys the checkpoint); executors are not part of it."""
+    return {
+        "kind": "sweep",
+        "problem": _problem_config(problem, config),
+        "param_names": list(problem.param_names),
+        "domain": domain.to_dict(),
+        "seed": int(seed),
+        "continuation": None
+        if continuation is None
+        else {"axis": continuation, "direction": direction},
+    }
+
+
+def sweep(
+    problem: CellProblem,
+    domain: Domain,
+    *,
+    seed: int,
+    executor: Executor | None = None,
+    continuation: str | None = None,
+    direction: str = "ascending",
+    checkpoint: str | os.PathLike[str] | None = None,
+    resume: bool = False,
+    progress: Progress | None = None,
+    config: Mapping[str, Any] | None = None,
+) -> xr.Dataset:
+    """Fit ``problem`` at every cell of ``domain`` and return the FitTable (see fitting.table).
+
+    ``executor``: where cells run (default: a :class:`LocalExecutor` on all cores, closed at the
+    end; an executor passed in stays open). ``continuation``: an axis name; cells along it are
+    fitted in ``direction`` order, each with its predecessor's solution as hint. ``checkpoint``: a
+    directory whose checkpoint records each finished cell as it arrives; ``resume=True`` continues
+    from it. ``config``: a JSON-able description of the problem (default ``problem.config``); with
+    the domain, seed and continuation it forms the table's config and hash.
+    """
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise ApproxlabError(
+            f"The 'seed' parameter of sweep must be an integer >= 0; got {seed!r}."
+        )
+    if not isinstance(domain, Domain):
+        raise ApproxlabError(f"The 'domain' parameter of sweep must be a Domain; got {domain!r}.")
+    check_choice("direction", direction, DIRECTIONS, owner="sweep")
+    if continuation is not None:
+        domain[continuation]  # raises naming the axes when there is no such axis
+    names = check_param_names(problem.param_names, domain)
+    full_config = sweep_config(
+        problem,
+        domain,
+        seed=int(seed),
+        continuation=continuation,
+        direction=direction,
+        config=config,
+    )
+    cells = [coords for _, coords in domain.cells()]
+    plan = chains(domain, continuation, direction)
+    ckpt = None
+    if checkpoint is not None:
+        ckpt = Checkpoint.open(
+            checkpoint,
+            config_hash=config_hash(full_config),
+            param_names=names,
+            shape=domain.shape,
+            resume=resume,
+        )
+    own_executor = executor is None
+    runner = LocalExecutor() if executor is None else executor
+    try:
+        results: dict[int, CellResult] = ckpt.load() if ckpt is not None else {}
+        if progress is not None:
+            progress(len(results), domain.size)
+        _run(runner, problem, plan, cells, int(seed), results, ckpt, progress, domain.size)
+    finally:
+        if own_executor:
+            runner.close()
+        if ckpt is not None:
+            ckpt.close()
+    return assemble(domain, names, results, full_config)
+
+
+def _run(
+    runner: Executor,
+    problem: CellProblem,
+    plan: list[list[int]],
+    cells: list[dict[str, float]],
+    seed: int,
+    results: dict[int, CellResult],
+    ckpt: Checkpoint | None,
+    progress: Progress | None,
+    total: int,
+) -> None:
+    """Drive the chains: keep one cell per unfinished chain in flight until all are done."""
+    chain_of = {i: c for c, chain in enumerate(plan) for i in chain}
+    position = [0] * len(plan)
+
+    def submit_next(c: int) -> None:
+        chain = plan[c]
+        while position[c] < len(chain) and chain[position[c]] in results:
+            position[c] += 1  # finished before a resume
+        if position[c] < len(chain):
+            i = chain[position[c]]
+            prev = chain[position[c] - 1] if position[c] > 0 else None
+            hint = None if prev is None else np.array(results[prev].x, dtype=np.float64)
+            runner.submit(i, cells[i], hint, cell_seed(seed, i))
+
+    if len(results) == total:
+        return
+    runner.start(problem)
+    try:
+        for c in range(len(plan)):
+            submit_next(c)
+        while runner.pending:
+            i, result = runner.next_completed()
+            if ckpt is not None:
+                ckpt.record(i, result)
+            results[i] = result
+            if progress is not None:
+                progress(len(results), total)
+            submit_next(chain_of[i])
+    finally:
+        runner.stop()
