@@ -4,8 +4,8 @@ Draw ``sample_count`` independent uniform u (pseudo-random, not QMC: the test as
 draws), map them through the sampler, and histogram the directions on a (theta, phi) grid over the
 whole sphere. The expected count of each bin is ``sample_count`` times the integral of the pdf
 over the bin, computed by adaptive tensor Gauss-Legendre cubature (a bin is split in four until
-the 4-child sum agrees with the parent's rule; this resolves the kinks, discontinuities and
-integrable singularities that pdfs of reflected samplers have inside bins). Samples that are not
+the 4-child sum agrees with the parent's rule, which resolves the kinks, jumps and integrable
+singularities that pdfs of reflected samplers have inside bins, down to 2^-10 of a bin's side). Samples that are not
 unit vectors (the zero vector of an invalid sample, NaN) form one extra cell whose expected count
 is the pdf mass missing from the sphere. Cells with expected count below 5 are pooled (Mitsuba's
 rule: sort by expectation, pool from the smallest up until the pool holds at least 5), a sample in
@@ -119,8 +119,9 @@ def integrate_bins(
     """Integral of ``pdf`` over each (x, phi) bin, adaptively subdivided.
 
     ``tolerance(estimate)`` gives each bin's allowed absolute error from a first estimate; a piece
-    at depth d must meet tolerance / 2^d (the error of a piece straddling a discontinuity shrinks
-    like its area, 4^-d, and 2^d pieces straddle it, so this converges).
+    at depth d must meet tolerance / 2^d. Smooth integrands stop at depth 0 or 1. A jump J that
+    cuts a bin of area A is met by 2^d pieces of area A 4^-d each, so the bin's error falls like
+    J A 2^-d and stops at about J A 2^-max_depth: align bin edges with known jumps (the horizon).
     """
     rule = _Cubature(pdf, mapping, order)
     nx, nphi = len(x_edges) - 1, len(phi_edges) - 1
