@@ -5,12 +5,13 @@ draws), map them through the sampler, and histogram the directions on a (theta, 
 whole sphere. The expected count of each bin is ``sample_count`` times the integral of the pdf
 over the bin, computed by adaptive tensor Gauss-Legendre cubature (a bin is split in four until
 the 4-child sum agrees with the parent's rule, which resolves the kinks, jumps and integrable
-singularities that pdfs of reflected samplers have inside bins, down to 2^-10 of a bin's side). Samples that are not
-unit vectors (the zero vector of an invalid sample, NaN) form one extra cell whose expected count
-is the pdf mass missing from the sphere. Cells with expected count below 5 are pooled (Mitsuba's
-rule: sort by expectation, pool from the smallest up until the pool holds at least 5), a sample in
-a cell of expectation 0 fails outright, and the p-value of Pearson's statistic is compared with a
-significance level corrected for ``test_count`` tests (Sidak: 1 - (1 - significance)^(1/n)).
+singularities that pdfs of reflected samplers have inside bins, down to 2^-10 of a bin's side).
+Samples that are not unit vectors (the zero vector of an invalid sample, NaN) form one extra cell
+whose expected count is the pdf mass missing from the sphere. Cells with expected count below 5 are
+pooled (Mitsuba's rule: sort by expectation, pool from the smallest up until the pool holds at
+least 5), a sample in a cell of expectation 0 fails outright, and the p-value of Pearson's
+statistic is compared with a significance level corrected for ``test_count`` tests (Sidak: 1 - (1 -
+significance)^(1/n)).
 """
 
 from __future__ import annotations
