@@ -14,7 +14,7 @@ import typer
 
 from ..errors import ApproxlabError
 
-COMMAND_MODULES = ["acquire", "run"]
+COMMAND_MODULES = ["acquire", "run", "runs"]
 
 app = typer.Typer(
     name="approxlab",

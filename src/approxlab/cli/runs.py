@@ -1,0 +1,121 @@
+"""``approxlab runs list | show ID | compare ID ID``: read the run store (rich tables on stdout)."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from ..store import RunRecord, RunStore
+
+_STORE = typer.Option(
+    "--store", help="Run store database (default: $APPROXLAB_STORE or ~/.cache/approxlab)."
+)
+
+
+def _when(seconds: float | None) -> str:
+    if seconds is None:
+        return "-"
+    return time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(seconds))
+
+
+def _duration(record: RunRecord) -> str:
+    return "-" if record.duration_s is None else f"{record.duration_s:.1f} s"
+
+
+def _short(value: Any, width: int = 60) -> str:
+    text = value if isinstance(value, str) else json.dumps(value, sort_keys=True, default=str)
+    return text if len(text) <= width else text[: width - 1] + "…"
+
+
+def _console() -> Console:
+    return Console(width=140)
+
+
+def register(app: typer.Typer) -> None:
+    runs = typer.Typer(help="Recorded fit and validation runs.", no_args_is_help=True)
+    app.add_typer(runs, name="runs")
+
+    @runs.command("list")
+    def list_cmd(
+        store: Annotated[Path | None, _STORE] = None,
+        kind: Annotated[str | None, typer.Option("--kind", help="Only runs of this kind.")] = None,
+        limit: Annotated[int, typer.Option("--limit", help="At most this many runs.")] = 50,
+    ) -> None:
+        """The most recent runs, newest first."""
+        table = Table("id", "kind", "status", "started", "duration", "config", "seed", "metrics")
+        for r in RunStore(store).list(kind=kind, limit=limit):
+            metrics = ", ".join(f"{k}={_short(v, 12)}" for k, v in list(r.metrics.items())[:3])
+            table.add_row(
+                str(r.id),
+                r.kind,
+                r.status,
+                _when(r.started_at),
+                _duration(r),
+                r.config_hash,
+                "-" if r.seed is None else str(r.seed),
+                metrics,
+            )
+        _console().print(table)
+
+    @runs.command("show")
+    def show_cmd(
+        run_id: Annotated[int, typer.Argument(help="Run id (see `approxlab runs list`).")],
+        store: Annotated[Path | None, _STORE] = None,
+    ) -> None:
+        """Everything recorded about one run."""
+        r = RunStore(store).get(run_id)
+        table = Table("field", "value", show_header=False)
+        for name, value in [
+            ("id", r.id),
+            ("kind", r.kind),
+            ("status", r.status),
+            ("message", r.message or "-"),
+            ("started", _when(r.started_at)),
+            ("finished", _when(r.finished_at)),
+            ("duration", _duration(r)),
+            ("seed", r.seed),
+            ("config hash", r.config_hash),
+            ("code version", r.code_version),
+            ("versions", ", ".join(f"{k} {v}" for k, v in r.versions.items())),
+        ]:
+            table.add_row(name, str(value))
+        for key, value in r.metrics.items():
+            table.add_row(f"metric {key}", _short(value))
+        for name, art in r.artifacts.items():
+            table.add_row(f"artifact {name}", f"{art['path']} (sha256 {art['sha256'][:12]})")
+        console = _console()
+        console.print(table)
+        console.print("config:")
+        console.print_json(json.dumps(r.config, sort_keys=True))
+
+    @runs.command("compare")
+    def compare_cmd(
+        a: Annotated[int, typer.Argument(help="First run id.")],
+        b: Annotated[int, typer.Argument(help="Second run id.")],
+        store: Annotated[Path | None, _STORE] = None,
+    ) -> None:
+        """What differs between two runs: config, metrics, versions and artifact hashes."""
+        cmp = RunStore(store).compare(a, b)
+        table = Table("section", "key", f"run {a}", f"run {b}")
+        sections = [
+            ("config", cmp.config),
+            ("metrics", cmp.metrics),
+            ("versions", cmp.versions),
+            ("artifacts (sha256)", cmp.artifacts),
+        ]
+        for section, diffs in sections:
+            for d in diffs:
+                table.add_row(section, d.key, _short(d.a, 40), _short(d.b, 40))
+        console = _console()
+        same = "same config" if cmp.same_config else "different configs"
+        console.print(f"runs {a} and {b}: {same} ({cmp.a.config_hash} vs {cmp.b.config_hash})")
+        if table.row_count:
+            console.print(table)
+        else:
+            console.print("no differences in config, metrics, versions or artifacts")
