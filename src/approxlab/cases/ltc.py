@@ -1,0 +1,411 @@
+"""The ``ltc`` case: the GGX LTC table of Heitz, Dupuy, Hill and Neubelt (2016), refitted.
+
+The published procedure (fit/fitLTC.cpp of selfshadow/ltc_code) as a configuration of the generic
+sweep:
+
+* domain: roughness r = a/63 (alpha = max(r^2, 1e-5)) x view axis x = t/63 with
+  cos theta_v = 1 - x^2 (``Axis('cos_theta', 64, mapping='one-minus-square', sampling='node')``;
+  theta_v is clamped to 1.57 as published, so the last row sees cos theta_v = 7.96e-4);
+* per cell: magnitude, average Fresnel and average direction from 32x32 stratified reference
+  samples; error = int |f - g|^3 by multiple importance sampling of 32x32 LTC and 32x32 reference
+  samples (balance heuristic); the LTC samples follow the parameters, so the objective re-samples
+  at every evaluation from the same fixed uniforms;
+* Nelder-Mead on (m11, m22, m13) from the previous cell's solution, step 0.05, tolerance 1e-5,
+  at most 100 iterations; isotropic (m22 = m11, m13 = 0, frame = identity) at theta = 0;
+* traversal: roughness 1 down to 0; each row from theta = 0 up; the theta = 0 cell of a row
+  starts from the row above's theta = 0 cell.
+
+approxlab's own choices (each a field of :class:`LTCSettings`, reported separately in
+docs/ltc.md): more samples, a fixed point set (MIS of the reference and of the LTC the round starts
+from, drawn once per round, so the objective is a smooth deterministic function; a few rounds
+re-centre it on the fit), a converged Nelder-Mead (best point, simplex-size test, more iterations),
+and a second start (the isotropic fit of the row) kept when better.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, replace
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+from ..domain import Axis, Domain
+from ..errors import ApproxlabError, check_choice, check_positive_int, check_range
+from ..fitting.executors import LocalExecutor
+from ..fitting.result import STATUS_CONVERGED, STATUS_MAXITER, CellResult
+from ..fitting.sweep import sweep
+from . import ltc_kernels as K
+
+#: alpha floor of the published table (fitLTC.cpp MIN_ALPHA).
+ALPHA_MIN_LTC = 1e-5
+#: theta_v clamp of the published fitter (avoids v.z = 0 at grazing view).
+THETA_MAX = 1.57
+#: What each cell of an LTC table holds (the matrix follows from m11, m22, m13 and the frame).
+CELL_OUTPUTS = ("m11", "m22", "m13", "average_x", "average_z", "magnitude", "fresnel")
+
+POINT_SETS = ("resampled", "fixed")
+SAMPLINGS = ("stratified", "sobol")
+
+
+def ltc_domain(size: int = 64) -> Domain:
+    """The published axes: roughness a/(n-1) and x = t/(n-1) with cos theta = 1 - x^2."""
+    n = check_positive_int("size", size, owner="ltc_domain", minimum=2)
+    return Domain(
+        [
+            Axis("roughness", n, sampling="node"),
+            Axis("cos_theta", n, mapping="one-minus-square", sampling="node"),
+        ]
+    )
+
+
+def cell_view(roughness: float, cos_theta: float) -> tuple[np.ndarray, float]:
+    """(view direction, alpha) of a cell, with the published clamps."""
+    check_range("roughness", roughness, 0.0, 1.0, owner="the ltc case")
+    check_range("cos_theta", cos_theta, 0.0, 1.0, owner="the ltc case")
+    theta = min(THETA_MAX, math.acos(cos_theta))
+    alpha = max(roughness * roughness, ALPHA_MIN_LTC)
+    return np.array([math.sin(theta), 0.0, math.cos(theta)]), alpha
+
+
+def uniforms(side: int, sampling: str = "stratified", seed: int = 0) -> np.ndarray:
+    """side^2 points in [0,1)^2: cell centres ((i + 1/2)/n, (j + 1/2)/n) with i fastest (the
+    published order), or scrambled Sobol points."""
+    side = check_positive_int("samples", side, owner="the ltc case")
+    check_choice("sampling", sampling, SAMPLINGS, owner="the ltc case")
+    if sampling == "stratified":
+        c = (np.arange(side) + 0.5) / side
+        u1, u2 = np.meshgrid(c, c, indexing="xy")  # u1 varies fastest
+        return np.ascontiguousarray(np.stack([u1.ravel(), u2.ravel()], -1))
+    from ..sphere import sobol_points
+
+    return np.ascontiguousarray(sobol_points(side * side, 2, seed=seed))
+
+
+def cosine_directions(u: np.ndarray) -> np.ndarray:
+    from ..models.ltc import cosine_sample
+
+    return np.ascontiguousarray(cosine_sample(u))
+
+
+@dataclass(frozen=True)
+class LTCSettings:
+    """How each cell is fitted. The defaults are the published procedure."""
+
+    samples: int = 32  # per side: samples^2 LTC and samples^2 reference samples
+    sampling: str = "stratified"
+    point_set: str = "resampled"  # 'resampled' (published) or 'fixed'
+    rounds: int = 1  # fixed point sets: refits, each on a set re-centred on the last fit
+    step: float = 0.05
+    tol: float = 1e-5
+    max_iter: int = 100
+    xtol: float = 0.0  # also stop when the simplex is smaller than this (0: published, off)
+    best_point: bool = False  # return the best point seen (published: the last ranking's best)
+    multistart: bool = False  # also start from the row's isotropic fit; keep the better
+
+    def __post_init__(self) -> None:
+        owner = "LTCSettings"
+        check_positive_int("samples", self.samples, owner=owner, minimum=2)
+        check_choice("sampling", self.sampling, SAMPLINGS, owner=owner)
+        check_choice("point_set", self.point_set, POINT_SETS, owner=owner)
+        check_positive_int("rounds", self.rounds, owner=owner)
+        check_positive_int("max_iter", self.max_iter, owner=owner)
+        check_range("step", self.step, 0.0, 10.0, owner=owner, low_open=True)
+        check_range("tol", self.tol, 0.0, 1.0, owner=owner)
+        check_range("xtol", self.xtol, 0.0, 1.0, owner=owner)
+        if self.point_set == "resampled" and self.rounds != 1:
+            raise ApproxlabError(
+                "The 'rounds' parameter of LTCSettings must be 1 with point_set='resampled' "
+                f"(only fixed point sets are re-drawn); got {self.rounds}."
+            )
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> LTCSettings:
+        unknown = set(data) - set(cls.__dataclass_fields__)
+        if unknown:
+            raise ApproxlabError(
+                f"Unknown key(s) {sorted(unknown)} in the ltc settings; allowed are "
+                f"{', '.join(sorted(cls.__dataclass_fields__))}."
+            )
+        return cls(**data)
+
+
+#: The published procedure.
+PUBLISHED = LTCSettings()
+#: approxlab's choices, one at a time and together (docs/ltc.md reports each).
+VARIANTS: dict[str, LTCSettings] = {
+    "published": PUBLISHED,
+    "more-samples": replace(PUBLISHED, samples=64),
+    "fixed-point-set": replace(PUBLISHED, point_set="fixed", rounds=2),
+    "converged-nm": replace(PUBLISHED, tol=1e-8, xtol=1e-6, max_iter=400, best_point=True),
+    "multistart": replace(PUBLISHED, multistart=True, best_point=True),
+    "approxlab": replace(
+        PUBLISHED,
+        samples=48,
+        point_set="fixed",
+        rounds=3,
+        tol=1e-9,
+        xtol=1e-6,
+        max_iter=300,
+        best_point=True,
+        multistart=True,
+    ),
+}
+
+
+class LTCCellProblem:
+    """The cell problem of the ``ltc`` case (picklable; see fitting.result's contract).
+
+    ``param_names`` are the cell's outputs (:data:`CELL_OUTPUTS`): the LTC parameters, its frame's
+    Z = (average_x, 0, average_z) and the reference's magnitude and Fresnel average. ``hint`` is a
+    neighbour's output vector (its first three entries start the fit). At theta = 0 the fit is
+    isotropic in the identity frame. ``row_starts`` maps a roughness to the start of that row's
+    theta = 0 cell (the published traversal, see :func:`fit_table`).
+    ``CellResult.fun`` is the fit's L3 objective; ``error`` its L1 error int |f - g| (the same
+    sample sets), which bounds the error of the shading integral over any polygon for unit
+    radiance.
+    """
+
+    param_names = CELL_OUTPUTS
+
+    def __init__(
+        self,
+        settings: LTCSettings = PUBLISHED,
+        row_starts: Mapping[float, np.ndarray] | None = None,
+    ) -> None:
+        self.settings = settings
+        self.row_starts = {float(k): np.asarray(v, float) for k, v in (row_starts or {}).items()}
+        self._u = uniforms(settings.samples, settings.sampling)
+        self._base = cosine_directions(self._u)
+
+    @property
+    def config(self) -> dict[str, Any]:
+        return {"case": "ltc", "settings": asdict(self.settings)}
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {"settings": self.settings, "row_starts": self.row_starts}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__init__(state["settings"], state["row_starts"])
+
+    def _fit_from(self, v, alpha, start, iso):
+        s = self.settings
+        return K.fit_cell(
+            v[0], v[2], alpha, self._u, self._base, np.asarray(start[:3], float), iso, iso,
+            0 if s.point_set == "resampled" else 1, s.rounds, s.step, s.tol, s.max_iter,
+            s.xtol, not s.best_point,
+        )  # fmt: skip
+
+    def fit_cell(self, coords: dict[str, float], hint: np.ndarray | None, seed: int) -> CellResult:
+        r, mu = float(coords["roughness"]), float(coords["cos_theta"])
+        v, alpha = cell_view(r, mu)
+        iso = mu >= 1.0
+        if hint is None:
+            hint = self.row_starts.get(r, np.array([1.0, 1.0, 0.0]))
+            label = "row-start" if r in self.row_starts else "published-start"
+        else:
+            label = "continuation"
+        hint = np.asarray(hint, dtype=np.float64)
+        starts = [(label, hint[:3])]
+        if self.settings.multistart and not iso and hint.size >= 3:
+            row0 = self.row_starts.get(r)
+            if row0 is not None:
+                starts.append(("row-isotropic", row0[:3]))
+        best = None
+        nfev = nit = 0
+        for name, start in starts:
+            out = self._fit_from(v, alpha, start, iso)
+            nfev += int(out[7])
+            nit += int(out[8])
+            if best is None or out[5] < best[1][5]:
+                best = (name, out)
+        name, (x, _m, mag, fres, avg, l3, l1, _ne, _ni, conv) = best
+        vec = np.array([x[0], x[1], x[2], avg[0], avg[2], mag, fres])
+        if iso:
+            vec[3], vec[4] = 0.0, 1.0
+        return CellResult(
+            x=vec,
+            fun=float(l3),
+            error=float(l1),
+            nfev=nfev,
+            nit=nit,
+            status=STATUS_CONVERGED if conv else STATUS_MAXITER,
+            success=bool(conv),
+            start=name,
+            method="nelder-mead-published" if not self.settings.best_point else "nelder-mead",
+            starts=tuple(n for n, _ in starts),
+        )
+
+
+def fit_table(
+    settings: LTCSettings = PUBLISHED,
+    *,
+    size: int = 64,
+    domain: Domain | None = None,
+    workers: int | None = 2,
+    seed: int = 0,
+) -> xr.Dataset:
+    """Fit an LTC table with the published traversal on the generic sweep, in two stages.
+
+    1. the theta = 0 column, one chain from roughness 1 down (isotropic fits);
+    2. every row, a chain from theta = 0 up, its first cell started from stage 1's cell (whose
+       fit it repeats: the chains of the generic sweep start without a hint); rows run in
+       parallel on ``workers`` processes.
+    The result is the sweep's FitTable plus ``M`` (roughness, cos_theta, row, col) and timings.
+    """
+    domain = ltc_domain(size) if domain is None else domain
+    if domain.names != ("roughness", "cos_theta"):
+        raise ApproxlabError(
+            "The 'domain' parameter of fit_table must have the axes (roughness, cos_theta); "
+            f"got {list(domain.names)}."
+        )
+    if domain["cos_theta"].values[0] != 1.0:
+        raise ApproxlabError(
+            "The 'domain' of fit_table must start its cos_theta axis at 1 (theta = 0), where "
+            "each row's chain begins."
+        )
+    t0 = time.perf_counter()
+    column = Domain([domain["roughness"]])  # _ColumnProblem puts each cell at theta = 0
+    stage1 = sweep(
+        _ColumnProblem(settings),
+        column,
+        seed=seed,
+        executor=LocalExecutor(1),
+        continuation="roughness",
+        direction="descending",
+    )
+    t1 = time.perf_counter()
+    starts = {
+        float(r): np.array([stage1["m11"].values[i], stage1["m22"].values[i], 0.0])
+        for i, r in enumerate(domain["roughness"].values)
+    }
+    problem = LTCCellProblem(settings, row_starts=starts)
+    executor = LocalExecutor(workers) if workers else LocalExecutor()
+    try:
+        table = sweep(problem, domain, seed=seed, executor=executor, continuation="cos_theta")
+    finally:
+        executor.close()
+    t2 = time.perf_counter()
+    table = table.assign(M=(("roughness", "cos_theta", "row", "col"), matrices_of(table)))
+    table.attrs.update(
+        stage1_seconds=t1 - t0, stage2_seconds=t2 - t1, wall_seconds=t2 - t0,
+        workers=int(executor.workers),
+    )  # fmt: skip
+    return table
+
+
+class _ColumnProblem(LTCCellProblem):
+    """Stage 1 of :func:`fit_table`: the theta = 0 cells (their cos_theta coordinate is 1)."""
+
+    def fit_cell(self, coords, hint, seed):
+        return super().fit_cell({**coords, "cos_theta": 1.0}, hint, seed)
+
+
+def matrices_of(table: xr.Dataset) -> np.ndarray:
+    """The matrices M (..., 3, 3) of a table's cells from m11, m22, m13 and the frame's Z."""
+    m11, m22, m13 = (np.asarray(table[k]) for k in ("m11", "m22", "m13"))
+    zx, zz = np.asarray(table["average_x"]), np.asarray(table["average_z"])
+    m = np.zeros((*m11.shape, 3, 3))
+    m[..., 0, 0] = m11 * zz
+    m[..., 0, 2] = m13 * zz + zx
+    m[..., 1, 1] = m22
+    m[..., 2, 0] = -m11 * zx
+    m[..., 2, 2] = -m13 * zx + zz
+    return m
+
+
+# ---------------------------------------------------------------------------------------------
+# The published table
+# ---------------------------------------------------------------------------------------------
+
+
+def read_octave_text(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
+    """Matrices of an Octave text file (blocks '# name: X', '# type: matrix', then 'rows cols')."""
+    out: dict[str, np.ndarray] = {}
+    lines = Path(path).read_text().splitlines()
+    i = 0
+    while i < len(lines):
+        line = lines[i].strip()
+        if line.startswith("# name:"):
+            name = line.split(":", 1)[1].strip()
+            i += 1
+            while lines[i].startswith("#"):
+                i += 1
+            rows, cols = (int(s) for s in lines[i].split())
+            data = np.array(" ".join(lines[i + 1 : i + 1 + rows]).split(), dtype=np.float64)
+            if data.size != rows * cols:
+                raise ApproxlabError(f"The block {name!r} of {str(path)!r} is truncated.")
+            out[name] = data.reshape(rows, cols)
+            i += 1 + rows
+        else:
+            i += 1
+    return out
+
+
+def published_table_path() -> Path:
+    return Path(str(resources.files("approxlab") / "data" / "ltc_ggx" / "ltc.mat"))
+
+
+def load_published(path: str | os.PathLike[str] | None = None) -> xr.Dataset:
+    """The published GGX LTC table on :func:`ltc_domain` (64): ``M`` and ``magnitude``.
+
+    In the file row t, column a is cell (roughness a, view t) and ``tab{c}{r}`` is glm's
+    M[c][r], i.e. our row-major M[r, c].
+    """
+    blocks = read_octave_text(published_table_path() if path is None else path)
+    n = blocks["tabMagnitude"].shape[0]
+    m = np.zeros((n, n, 3, 3))
+    for r in range(3):
+        for c in range(3):
+            m[:, :, r, c] = blocks[f"tab{c}{r}"].T
+    ds = ltc_domain(n).empty_dataset({"source": "Heitz et al. 2016, selfshadow/ltc_code ltc.mat"})
+    ds["M"] = (("roughness", "cos_theta", "row", "col"), m)
+    ds["magnitude"] = (("roughness", "cos_theta"), blocks["tabMagnitude"].T)
+    return ds
+
+
+# ---------------------------------------------------------------------------------------------
+# Comparisons
+# ---------------------------------------------------------------------------------------------
+
+#: The four inverse-matrix entries the published texture stores (after dividing by M^-1[1,1]),
+#: in texture order (glm's invM[0][0], invM[0][2], invM[2][0], invM[2][2]; row-major [r, c]).
+TEXTURE_ENTRIES = ((0, 0), (2, 0), (0, 2), (2, 2))
+
+
+def normalized_inverse(m: np.ndarray) -> np.ndarray:
+    """(..., 4): the entries of M^-1 / M^-1[1, 1] that ltc_1 holds (M^-1[1, 1] = 1 / m22 > 0)."""
+    inv = np.linalg.inv(np.asarray(m, dtype=np.float64))
+    inv = inv / inv[..., 1:2, 1:2]
+    return np.stack([inv[..., r, c] for r, c in TEXTURE_ENTRIES], -1)
+
+
+def compare_matrices(table_m: np.ndarray, reference_m: np.ndarray) -> dict[str, Any]:
+    """Cell-by-cell difference of the normalized inverse entries of two tables of M.
+
+    Each entry's difference is taken relative to the reference cell's largest normalized entry
+    (off-diagonal entries are exactly 0 at theta = 0, so a per-entry ratio is undefined there).
+    Returns the per-cell relative difference (max over the four entries), its median and 95th
+    percentile, the same per entry, and the ten worst cells as (roughness index, view index).
+    """
+    a, b = normalized_inverse(table_m), normalized_inverse(reference_m)
+    scale = np.max(np.abs(b), axis=-1, keepdims=True)
+    rel = np.abs(a - b) / scale
+    cell = rel.max(axis=-1)
+    order = np.argsort(cell, axis=None)[::-1][:10]
+    worst = [tuple(int(i) for i in np.unravel_index(k, cell.shape)) for k in order]
+    return {
+        "cell": cell,
+        "median": float(np.median(cell)),
+        "p95": float(np.percentile(cell, 95)),
+        "max": float(cell.max()),
+        "entry_median": [float(np.median(rel[..., k])) for k in range(4)],
+        "entry_p95": [float(np.percentile(rel[..., k], 95)) for k in range(4)],
+        "worst": worst,
+    }

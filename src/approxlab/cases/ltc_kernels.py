@@ -1,0 +1,383 @@
+"""numba kernels of the LTC case: the fused GGX + LTC error over a sample set, and Nelder-Mead.
+
+These are the hot loops of the fit (about 10^5 objective evaluations for a 64x64 table), so they
+run in numba; :mod:`approxlab.cases.ltc` keeps plain numpy reference paths (``*_numpy``) that the
+tests compare against.
+
+The reference lobe is the published fitter's (brdf_ggx.h): f(v, l) = D(h) G2(v, l) / (4 v.z) with
+height-correlated Smith G2 = 1 / (1 + Lambda(v) + Lambda(l)), F = 1, and its sampler picks the
+half vector from D(h) h.z (slope-space inversion: phi = 2 pi u1, tan theta_h = alpha
+sqrt(u2 / (1 - u2))), so pdf(l) = D(h) h.z / (4 |v.h|). Matrices are row-major (M[row, col]).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+INV_PI = 1.0 / math.pi
+
+
+@njit(cache=True, inline="always")
+def _lambda(alpha: float, cos_theta: float) -> float:
+    # Smith Lambda of GGX: (-1 + sqrt(1 + alpha^2 tan^2 theta)) / 2, written without trig.
+    if cos_theta >= 1.0:
+        return 0.0
+    c2 = cos_theta * cos_theta
+    return 0.5 * (-1.0 + math.sqrt(1.0 + alpha * alpha * (1.0 - c2) / c2))
+
+
+@njit(cache=True)
+def ggx_eval(vx, vy, vz, lx, ly, lz, alpha):
+    """(f(v, l), pdf(l)) of the published GGX lobe and sampler; (0, 0) for v.z <= 0."""
+    if vz <= 0.0:
+        return 0.0, 0.0
+    hx, hy, hz = vx + lx, vy + ly, vz + lz
+    hn = math.sqrt(hx * hx + hy * hy + hz * hz)
+    if hn == 0.0:
+        return 0.0, 0.0
+    hx, hy, hz = hx / hn, hy / hn, hz / hn
+    a2 = alpha * alpha
+    # D = 1 / (pi a^2 h.z^4 (1 + tan^2 / a^2)^2) = a^2 / (pi (a^2 h.z^2 + h.x^2 + h.y^2)^2)
+    q = a2 * hz * hz + hx * hx + hy * hy
+    d = a2 / (math.pi * q * q)
+    vh = abs(vx * hx + vy * hy + vz * hz)
+    pdf = d * abs(hz) / (4.0 * vh) if vh > 0.0 else 0.0
+    if lz <= 0.0:
+        return 0.0, pdf
+    g2 = 1.0 / (1.0 + _lambda(alpha, vz) + _lambda(alpha, lz))
+    return d * g2 / (4.0 * vz), pdf
+
+
+@njit(cache=True)
+def ggx_sample(vx, vy, vz, alpha, u1, u2):
+    """l = reflect(v, h) with h drawn from D(h) h.z (the published sampler)."""
+    phi = 2.0 * math.pi * u1
+    r = alpha * math.sqrt(u2 / (1.0 - u2))
+    nx, ny, nz = r * math.cos(phi), r * math.sin(phi), 1.0
+    nn = math.sqrt(nx * nx + ny * ny + 1.0)
+    nx, ny, nz = nx / nn, ny / nn, nz / nn
+    d = 2.0 * (nx * vx + ny * vy + nz * vz)
+    return d * nx - vx, d * ny - vy, d * nz - vz
+
+
+@njit(cache=True)
+def brdf_samples(vx, vz, alpha, u):
+    """The reference's sample set for the uniforms ``u`` (N, 2): directions, values, pdfs."""
+    n = u.shape[0]
+    dirs = np.empty((n, 3))
+    f = np.empty(n)
+    pdf = np.empty(n)
+    for i in range(n):
+        lx, ly, lz = ggx_sample(vx, 0.0, vz, alpha, u[i, 0], u[i, 1])
+        dirs[i, 0], dirs[i, 1], dirs[i, 2] = lx, ly, lz
+        f[i], pdf[i] = ggx_eval(vx, 0.0, vz, lx, ly, lz, alpha)
+    return dirs, f, pdf
+
+
+@njit(cache=True)
+def average_terms(vx, vz, dirs, f, pdf):
+    """(magnitude, fresnel, average direction) by the sample set's estimator of
+    int f, int f (1 - v.h)^5 and int f l (y cleared and normalized), as computeAvgTerms."""
+    n = f.shape[0]
+    norm = 0.0
+    fres = 0.0
+    ax = 0.0
+    az = 0.0
+    for i in range(n):
+        if pdf[i] > 0.0:
+            w = f[i] / pdf[i]
+            lx, ly, lz = dirs[i, 0], dirs[i, 1], dirs[i, 2]
+            hx, hy, hz = vx + lx, ly, vz + lz
+            hn = math.sqrt(hx * hx + hy * hy + hz * hz)
+            vh = max((vx * hx + vz * hz) / hn, 0.0) if hn > 0.0 else 0.0
+            norm += w
+            fres += w * (1.0 - vh) ** 5
+            ax += w * lx
+            az += w * lz
+    an = math.sqrt(ax * ax + az * az)
+    avg = np.array([ax / an, 0.0, az / an]) if an > 0.0 else np.array([0.0, 0.0, 1.0])
+    return norm / n, fres / n, avg
+
+
+@njit(cache=True)
+def ltc_matrix(m11, m22, m13, zx, zz):
+    """M = [X Y Z] [[m11,0,m13],[0,m22,0],[0,0,1]], X = (z.z, 0, -z.x), Y = (0, 1, 0)."""
+    m = np.zeros((3, 3))
+    m[0, 0] = m11 * zz
+    m[0, 2] = m13 * zz + zx
+    m[1, 1] = m22
+    m[2, 0] = -m11 * zx
+    m[2, 2] = -m13 * zx + zz
+    return m
+
+
+@njit(cache=True)
+def _inv_det(m):
+    # Inverse and determinant of the LTC's matrix (zero pattern [[a,0,b],[0,c,0],[d,0,e]]).
+    a, b, c, d, e = m[0, 0], m[0, 2], m[1, 1], m[2, 0], m[2, 2]
+    det2 = a * e - b * d
+    inv = np.zeros((3, 3))
+    inv[0, 0] = e / det2
+    inv[0, 2] = -b / det2
+    inv[1, 1] = 1.0 / c
+    inv[2, 0] = -d / det2
+    inv[2, 2] = a / det2
+    return inv, det2 * c
+
+
+@njit(cache=True, inline="always")
+def _pow(x, power):
+    # Integer powers by multiplication (x ** 3.0 would call pow() in the innermost loop).
+    if power == 3:
+        return x * x * x
+    if power == 1:
+        return x
+    return x**power
+
+
+@njit(cache=True, inline="always")
+def _ltc_density(inv, inv_det, lx, ly, lz):
+    # D_M(w) = max(0, o.z) |det M^-1| / (pi |o|^4), o = M^-1 w (w unit).
+    ox = inv[0, 0] * lx + inv[0, 2] * lz
+    oy = inv[1, 1] * ly
+    oz = inv[2, 0] * lx + inv[2, 2] * lz
+    r2 = ox * ox + oy * oy + oz * oz
+    return max(oz, 0.0) * inv_det * INV_PI / (r2 * r2)
+
+
+@njit(cache=True)
+def error_resampled(m, magnitude, base, bdirs, bf, bpdf, vx, vz, alpha, power):
+    """int |f - g|^power, g = magnitude D_M, by the balance heuristic over LTC samples drawn
+    from ``m`` itself and the fixed reference samples (the published computeError).
+
+    LTC samples are w = normalize(M b) for the cosine directions ``base``; there
+    D_M(w) = b.z |M b|^3 / (pi det M), and the reference is evaluated at w on every call.
+    The reference samples carry cached f and pdf. Estimator: the sum over both sets of
+    |f - g|^p / (pdf_ltc + pdf_ref), divided by the per-set count N.
+    """
+    inv, det = _inv_det(m)
+    inv_det = 1.0 / abs(det)
+    total = 0.0
+    for i in range(base.shape[0]):
+        bx, by, bz = base[i, 0], base[i, 1], base[i, 2]
+        wx = m[0, 0] * bx + m[0, 2] * bz
+        wy = m[1, 1] * by
+        wz = m[2, 0] * bx + m[2, 2] * bz
+        ln = math.sqrt(wx * wx + wy * wy + wz * wz)
+        d_ltc = bz * ln * ln * ln * inv_det * INV_PI
+        fr, pr = ggx_eval(vx, 0.0, vz, wx / ln, wy / ln, wz / ln, alpha)
+        den = d_ltc + pr
+        if den > 0.0:
+            total += _pow(abs(fr - magnitude * d_ltc), power) / den
+    for i in range(bf.shape[0]):
+        d_ltc = _ltc_density(inv, inv_det, bdirs[i, 0], bdirs[i, 1], bdirs[i, 2])
+        den = d_ltc + bpdf[i]
+        if den > 0.0:
+            total += _pow(abs(bf[i] - magnitude * d_ltc), power) / den
+    return total / bf.shape[0]
+
+
+@njit(cache=True)
+def error_fixed(m, magnitude, dirs, f, weight, power):
+    """sum_i |f_i - g(w_i)|^power weight_i over a fixed point set (weight = 1 / (N q(w_i)) for
+    the set's proposal density q). Only the model is evaluated: the estimator is a smooth,
+    deterministic function of m."""
+    inv, det = _inv_det(m)
+    inv_det = 1.0 / abs(det)
+    total = 0.0
+    for i in range(f.shape[0]):
+        g = magnitude * _ltc_density(inv, inv_det, dirs[i, 0], dirs[i, 1], dirs[i, 2])
+        total += _pow(abs(f[i] - g), power) * weight[i]
+    return total
+
+
+@njit(cache=True)
+def _matrix_of(x, iso, zx, zz):
+    # The published update(): clamp the diagonal, tie m22 = m11 and m13 = 0 when isotropic.
+    m11 = max(x[0], 1e-7)
+    if iso:
+        return ltc_matrix(m11, m11, 0.0, zx, zz)
+    return ltc_matrix(m11, max(x[1], 1e-7), x[2], zx, zz)
+
+
+@njit(cache=True)
+def _objective(x, iso, zx, zz, magnitude, mode, base, bdirs, bf, bpdf, vx, vz, alpha, fd, ff, fw):
+    m = _matrix_of(x, iso, zx, zz)
+    if mode == 0:
+        return error_resampled(m, magnitude, base, bdirs, bf, bpdf, vx, vz, alpha, 3)
+    return error_fixed(m, magnitude, fd, ff, fw, 3)
+
+
+@njit(cache=True)
+def nelder_mead(
+    start, step, tol, max_iter, xtol, best_of_last, iso, zx, zz, magnitude, mode,
+    base, bdirs, bf, bpdf, vx, vz, alpha, fd, ff, fw,
+):  # fmt: skip
+    """Downhill simplex exactly as the published nelder_mead.h (reflect 1, expand 2, contract
+    1/2, shrink 1/2; start simplex = start + step e_i; stop when 2|f_hi - f_lo| < tol (|f_hi| +
+    |f_lo|) or after ``max_iter`` iterations). ``xtol`` > 0 also stops once every vertex is within
+    xtol of the best (0: off, as published). The published code returns the vertex ranked best
+    at the start of the last iteration; ``best_of_last=False`` returns the best point seen.
+    Returns (x, f, nfev, nit, converged)."""
+    dim = 3
+    s = np.empty((dim + 1, dim))
+    fv = np.empty(dim + 1)
+    for i in range(dim + 1):
+        s[i] = start
+        if i > 0:
+            s[i, i - 1] += step
+    nfev = 0
+    for i in range(dim + 1):
+        fv[i] = _objective(s[i], iso, zx, zz, magnitude, mode, base, bdirs, bf, bpdf, vx, vz,
+                           alpha, fd, ff, fw)  # fmt: skip
+        nfev += 1
+    lo = 0
+    nit = 0
+    converged = False
+    o = np.empty(dim)
+    r = np.empty(dim)
+    e = np.empty(dim)
+    c = np.empty(dim)
+    for _ in range(max_iter):
+        lo = 0
+        hi = 0
+        nh = 0
+        for i in range(1, dim + 1):
+            if fv[i] < fv[lo]:
+                lo = i
+            if fv[i] > fv[hi]:
+                nh = hi
+                hi = i
+            elif fv[i] > fv[nh]:
+                nh = i
+        a = abs(fv[lo])
+        b = abs(fv[hi])
+        if 2.0 * abs(a - b) < (a + b) * tol:
+            converged = True
+            break
+        if xtol > 0.0:
+            spread = 0.0
+            for i in range(dim + 1):
+                for k in range(dim):
+                    spread = max(spread, abs(s[i, k] - s[lo, k]))
+            if spread < xtol:
+                converged = True
+                break
+        nit += 1
+        o[:] = 0.0
+        for i in range(dim + 1):
+            if i != hi:
+                o += s[i]
+        o /= dim
+        r[:] = 2.0 * o - s[hi]
+        fr = _objective(r, iso, zx, zz, magnitude, mode, base, bdirs, bf, bpdf, vx, vz,
+                        alpha, fd, ff, fw)  # fmt: skip
+        nfev += 1
+        if fr < fv[nh]:
+            if fr < fv[lo]:
+                e[:] = 3.0 * o - 2.0 * s[hi]
+                fe = _objective(e, iso, zx, zz, magnitude, mode, base, bdirs, bf, bpdf, vx, vz,
+                                alpha, fd, ff, fw)  # fmt: skip
+                nfev += 1
+                if fe < fr:
+                    s[hi] = e
+                    fv[hi] = fe
+                    continue
+            s[hi] = r
+            fv[hi] = fr
+            continue
+        c[:] = 0.5 * (o + s[hi])
+        fc = _objective(c, iso, zx, zz, magnitude, mode, base, bdirs, bf, bpdf, vx, vz,
+                        alpha, fd, ff, fw)  # fmt: skip
+        nfev += 1
+        if fc < fv[hi]:
+            s[hi] = c
+            fv[hi] = fc
+            continue
+        for k in range(dim + 1):
+            if k != lo:
+                s[k] = s[lo] + 0.5 * (s[k] - s[lo])
+                fv[k] = _objective(s[k], iso, zx, zz, magnitude, mode, base, bdirs, bf, bpdf,
+                                   vx, vz, alpha, fd, ff, fw)  # fmt: skip
+                nfev += 1
+    if not best_of_last:
+        lo = int(np.argmin(fv))
+    x = s[lo].copy()
+    if iso:
+        x[1] = x[0]
+        x[2] = 0.0
+    x[0] = max(x[0], 1e-7)
+    x[1] = max(x[1], 1e-7)
+    return x, fv[lo], nfev, nit, converged
+
+
+@njit(cache=True)
+def fixed_point_set(m0, magnitude, base, bdirs, bf, bpdf, vx, vz, alpha):
+    """A fixed point set for the balance heuristic of the LTC ``m0`` and the reference:
+    directions, reference values and weights 1 / (N (D_m0 + pdf_ref)) over both sample sets."""
+    nl = base.shape[0]
+    n = bf.shape[0]
+    inv, det = _inv_det(m0)
+    inv_det = 1.0 / abs(det)
+    dirs = np.empty((nl + n, 3))
+    f = np.empty(nl + n)
+    w = np.zeros(nl + n)
+    for i in range(nl):
+        bx, by, bz = base[i, 0], base[i, 1], base[i, 2]
+        wx = m0[0, 0] * bx + m0[0, 2] * bz
+        wy = m0[1, 1] * by
+        wz = m0[2, 0] * bx + m0[2, 2] * bz
+        ln = math.sqrt(wx * wx + wy * wy + wz * wz)
+        dirs[i, 0], dirs[i, 1], dirs[i, 2] = wx / ln, wy / ln, wz / ln
+        q = bz * ln * ln * ln * inv_det * INV_PI
+        fr, pr = ggx_eval(vx, 0.0, vz, wx / ln, wy / ln, wz / ln, alpha)
+        f[i] = fr
+        if q + pr > 0.0:
+            w[i] = 1.0 / (n * (q + pr))
+    for i in range(n):
+        j = nl + i
+        dirs[j, 0], dirs[j, 1], dirs[j, 2] = bdirs[i, 0], bdirs[i, 1], bdirs[i, 2]
+        f[j] = bf[i]
+        q = _ltc_density(inv, inv_det, bdirs[i, 0], bdirs[i, 1], bdirs[i, 2])
+        if q + bpdf[i] > 0.0:
+            w[j] = 1.0 / (n * (q + bpdf[i]))
+    return dirs, f, w
+
+
+@njit(cache=True)
+def fit_cell(
+    vx, vz, alpha, u_ref, base, start, iso, identity_frame, mode, rounds,
+    step, tol, max_iter, xtol, best_of_last,
+):  # fmt: skip
+    """Fit one cell. ``mode`` 0: the published objective (LTC samples follow the parameters);
+    1: ``rounds`` fits on a fixed point set drawn from the current LTC, each started from the last.
+    Returns (x, M, magnitude, fresnel, average_dir, l3, l1, nfev, nit, converged), the errors
+    estimated with the final fit's own sample sets."""
+    bdirs, bf, bpdf = brdf_samples(vx, vz, alpha, u_ref)
+    magnitude, fresnel, avg = average_terms(vx, vz, bdirs, bf, bpdf)
+    zx, zz = (0.0, 1.0) if identity_frame else (avg[0], avg[2])
+    x = start.copy()
+    nfev = 0
+    nit = 0
+    converged = False
+    empty2 = np.empty((0, 3))
+    empty1 = np.empty(0)
+    fd, ff, fw = empty2, empty1, empty1
+    n_rounds = 1 if mode == 0 else rounds
+    for _ in range(n_rounds):
+        if mode == 1:
+            m0 = _matrix_of(x, iso, zx, zz)
+            fd, ff, fw = fixed_point_set(m0, magnitude, base, bdirs, bf, bpdf, vx, vz, alpha)
+        x, _, ne, ni, converged = nelder_mead(
+            x, step, tol, max_iter, xtol, best_of_last, iso, zx, zz, magnitude, mode,
+            base, bdirs, bf, bpdf, vx, vz, alpha, fd, ff, fw,
+        )  # fmt: skip
+        nfev += ne
+        nit += ni
+    m = _matrix_of(x, iso, zx, zz)
+    l3 = error_resampled(m, magnitude, base, bdirs, bf, bpdf, vx, vz, alpha, 3)
+    l1 = error_resampled(m, magnitude, base, bdirs, bf, bpdf, vx, vz, alpha, 1)
+    return x, m, magnitude, fresnel, avg, l3, l1, nfev, nit, converged
