@@ -1,0 +1,108 @@
+"""Importance sampling of an environment map by luminance (emitter sampling for the reference).
+
+The density is piecewise constant *in solid angle* over the equirect texels (the convention of
+:mod:`approxlab.render.envmap`):
+
+    pdf(d) = Y_ij / sum_kl Y_kl Omega_k      for d in texel (i, j),
+
+with Y the texel's Rec. 709 luminance (negative values count as 0) and Omega_i the exact solid
+angle of a texel of row i, (2 pi / W) (cos(pi i / H) - cos(pi (i + 1) / H)) -- this is the
+sin-theta weighting, integrated over the row instead of taken at its centre. Sampling inverts it
+in two steps (pbrt's Distribution2D): a row i from the marginal P(i) ~ Omega_i sum_j Y_ij, then a
+column j from the conditional P(j | i) ~ Y_ij, and inside the texel a point uniform in solid angle
+(cos theta uniform between the row's edges, phi uniform between the column's). Each step reuses
+the remainder of its uniform variate, so the map from [0, 1)^2 is monotone in both coordinates and
+keeps the stratification of QMC points.
+
+The lookup is bilinear while this pdf is per texel, so a dark texel next to a bright one has
+pdf 0 where the filtered radiance is not 0: emitter sampling alone would miss that light. The
+reference shader always combines it with BSDF sampling by MIS, whose pdf covers every direction
+the lobe reaches, which keeps the estimate unbiased.
+
+:class:`EnvSampler` is the vectorized numpy version (the chi-square test and the shaders' numpy
+baseline use it); the reference shader's numba kernel inlines the same inversion and is tested
+against it.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..errors import ApproxlabError, check_directions, check_range
+from .envmap import EnvMap, direction_to_equirect
+
+
+class EnvSampler:
+    """Luminance importance sampling of ``env`` in world directions (y up)."""
+
+    def __init__(self, env: EnvMap) -> None:
+        if not isinstance(env, EnvMap):
+            raise ApproxlabError(
+                f"The 'env' parameter of EnvSampler must be an EnvMap; got {type(env).__name__}."
+            )
+        h, w = env.height, env.width
+        lum = np.maximum(env.luminance(), 0.0)
+        omega = env.texel_solid_angles()  # (H,)
+        row_power = lum.sum(axis=1) * omega
+        total = float(row_power.sum())
+        if not total > 0.0:
+            raise ApproxlabError(
+                f"EnvSampler needs a map with some positive luminance; map '{env.name}' is black."
+            )
+        self.height, self.width = h, w
+        #: Total luminous power sum Y Omega (the normalization of the pdf).
+        self.total = total
+        #: Solid-angle pdf per texel, (H, W).
+        self.texel_pdf = np.ascontiguousarray(lum / total)
+        self.row_cdf = _cdf(row_power)  # (H + 1,)
+        # Rows of zero luminance get a uniform conditional (never selected, kept well defined).
+        safe = np.where(lum.sum(axis=1, keepdims=True) > 0, lum, 1.0)
+        self.col_cdf = np.ascontiguousarray(np.stack([_cdf(row) for row in safe]))  # (H, W + 1)
+        self._col_flat = (self.col_cdf + np.arange(h)[:, None]).ravel()
+        #: cos theta at the row edges, (H + 1,): cos(pi i / H), theta measured from +y.
+        self.cos_edges = np.cos(np.pi * np.arange(h + 1) / h)
+
+    def sample(self, u: Any) -> np.ndarray:
+        """World directions (..., 3) for u in [0, 1)^2 of shape (..., 2)."""
+        u = np.asarray(check_range("u", u, 0.0, 1.0, owner="EnvSampler.sample", high_open=True))
+        if u.ndim == 0 or u.shape[-1] != 2:
+            raise ApproxlabError(
+                "The 'u' parameter of EnvSampler.sample must be an array of shape (..., 2); "
+                f"got shape {u.shape}."
+            )
+        h, w = self.height, self.width
+        u0, u1 = u[..., 0], u[..., 1]
+        row, t0 = _invert(self.row_cdf, u0, h)
+        # The conditional CDFs laid end to end, row i shifted by i, make one sorted array, so a
+        # single searchsorted finds the column of every sample at once.
+        flat_col, t1 = _invert(self._col_flat, row + u1, self._col_flat.size - 1)
+        col = np.clip(flat_col - row * (w + 1), 0, w - 1)
+        cos_theta = self.cos_edges[row] + t0 * (self.cos_edges[row + 1] - self.cos_edges[row])
+        sin_theta = np.sqrt(np.maximum(0.0, 1.0 - cos_theta * cos_theta))
+        phi = 2.0 * np.pi * ((col + t1) / w - 0.5)
+        return np.stack([sin_theta * np.sin(phi), cos_theta, -sin_theta * np.cos(phi)], -1)
+
+    def pdf(self, dirs: Any) -> np.ndarray:
+        """Solid-angle pdf (...,) at world directions (..., 3)."""
+        u, v = direction_to_equirect(check_directions("dirs", dirs, owner="EnvSampler.pdf"))
+        row = np.minimum((v * self.height).astype(np.intp), self.height - 1)
+        col = np.minimum((u * self.width).astype(np.intp), self.width - 1)
+        return self.texel_pdf[row, col]
+
+
+def _cdf(weights: np.ndarray) -> np.ndarray:
+    """Normalized cumulative sum with a leading 0 and a last entry of exactly 1."""
+    c = np.concatenate([[0.0], np.cumsum(weights, dtype=np.float64)])
+    c /= c[-1]
+    c[-1] = 1.0
+    return c
+
+
+def _invert(cdf: np.ndarray, u: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Bin k with cdf[k] <= u < cdf[k + 1] (skipping empty bins) and the position t in it."""
+    k = np.clip(np.searchsorted(cdf, u, side="right") - 1, 0, n - 1)
+    lo, hi = cdf[k], cdf[k + 1]
+    t = np.clip(np.divide(u - lo, hi - lo, out=np.zeros_like(u), where=hi > lo), 0.0, 1.0)
+    return k, t
