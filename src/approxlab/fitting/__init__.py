@@ -1,8 +1,48 @@
 """Fitting: parameters with bounds and ties, objectives, the optimizer registry, starting points.
 
-Result records live in :mod:`approxlab.fitting.result`; this package re-exports the public names.
+    params = Parameters.from_values(model.param_names, x0, model.default_bounds(**context))
+    objective = LobeObjective(model, PointSet.importance(reference, [(sampler, 4096)], seed=0))
+    result = minimize(objective, params, "lbfgsb", max_nfev=2000)   # -> FitResult
+
+``capabilities()`` lists the registered methods and what each supports.
 """
 
+from .constraints import EqualityConstraint, integral_constraint
+from .mixture import MixtureLikelihood, VMFMixture
+from .objectives import LobeObjective, ModelSampler, Objective, PointSet, ResidualObjective
+from .optimizers import MethodSpec, capabilities, method_info, method_names, minimize, register
+from .parameters import Parameter, ParameterMap, Parameters, TieExpression
+from .problem import CurveFitProblem, GGXLobe, LobeFitProblem
 from .result import CellResult, FitResult
+from .starts import Start, StartPlan, fit_from_starts, scan
 
-__all__ = ["CellResult", "FitResult"]
+__all__ = [
+    "CellResult",
+    "CurveFitProblem",
+    "EqualityConstraint",
+    "FitResult",
+    "GGXLobe",
+    "LobeFitProblem",
+    "LobeObjective",
+    "MethodSpec",
+    "MixtureLikelihood",
+    "ModelSampler",
+    "Objective",
+    "Parameter",
+    "ParameterMap",
+    "Parameters",
+    "PointSet",
+    "ResidualObjective",
+    "Start",
+    "StartPlan",
+    "TieExpression",
+    "VMFMixture",
+    "capabilities",
+    "fit_from_starts",
+    "integral_constraint",
+    "method_info",
+    "method_names",
+    "minimize",
+    "register",
+    "scan",
+]

@@ -1,0 +1,339 @@
+"""Objectives over a model's full parameter vector: Monte Carlo error integrals on the sphere and
+residuals of curve fits.
+
+Every objective has ``value(x) -> float``; the optional parts are announced by flags that the
+optimizers read: ``has_gradient`` (``value_and_grad``), ``has_residuals`` (``residuals``, with
+``value(x) == sum(residuals(x)**2)``), ``has_residual_jacobian`` (``residuals_and_jacobian``),
+``linear`` (residuals affine in x) and ``has_em_step`` (``em_step``, see ``fitting.mixture``).
+
+Sphere integrals use a fixed :class:`PointSet` per cell: directions l_i drawn once from one or
+several sampling strategies (the reference's own sampler, a uniform "defensive" sampler, the model
+at a fixed parameter vector, ...) and combined with the multi-sample balance heuristic,
+
+    int h  ~=  sum_i h(l_i) w_i,     w_i = 1 / sum_j n_j p_j(l_i),
+
+which is unbiased for any h whose support is covered by some p_j. The reference values f_i and the
+weights w_i are computed once, so an evaluation touches only the model, and the objective is a
+deterministic, smooth function of x (bit-identical for the same point set).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+
+from ..errors import ApproxlabError, check_choice, check_positive_int
+from ..sphere import sobol_points
+
+NORMS = ("l1", "l2", "l3", "relative-l2")
+
+
+class Sampler(Protocol):
+    """Anything that maps u in [0,1)^2 to directions and knows its solid-angle pdf."""
+
+    def sample(self, u: np.ndarray) -> np.ndarray: ...
+
+    def pdf(self, dirs: np.ndarray) -> np.ndarray: ...
+
+
+@dataclass(frozen=True)
+class ModelSampler:
+    """A model's own sampler at a fixed parameter vector, as a :class:`Sampler`."""
+
+    model: Any
+    params: np.ndarray
+
+    def sample(self, u: np.ndarray) -> np.ndarray:
+        return self.model.sample(self.params, u)
+
+    def pdf(self, dirs: np.ndarray) -> np.ndarray:
+        return self.model.pdf(self.params, dirs)
+
+
+def _stream_seeds(seed: int, count: int) -> list[int]:
+    """Independent integer seeds, one per sampling strategy."""
+    return [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(seed).spawn(count)]
+
+
+def _balance_weights(dirs: np.ndarray, strategies: Sequence[tuple[Sampler, int]], extra=None):
+    """w = 1 / sum_j n_j p_j(l); ``extra`` adds n p(l) values of one more strategy."""
+    denom = np.zeros(dirs.shape[0])
+    for sampler, count in strategies:
+        denom += count * np.asarray(sampler.pdf(dirs), dtype=np.float64)
+    if extra is not None:
+        denom += extra
+    return np.divide(1.0, denom, out=np.zeros_like(denom), where=denom > 0)
+
+
+@dataclass(frozen=True)
+class PointSet:
+    """A fixed quadrature on the sphere: directions, reference values f and weights w.
+
+    ``f2`` = sum w f^2 estimates int f^2 and ``f1`` = sum w f estimates int f. The reference and
+    the strategies are kept so that model re-sampling (see :class:`LobeObjective`) can extend it.
+    """
+
+    dirs: np.ndarray
+    f: np.ndarray
+    weights: np.ndarray
+    reference: Callable[[np.ndarray], np.ndarray]
+    strategies: tuple[tuple[Sampler, int], ...]
+    seed: int
+
+    @classmethod
+    def importance(
+        cls,
+        reference: Callable[[np.ndarray], np.ndarray],
+        strategies: Sequence[tuple[Sampler, int]],
+        *,
+        seed: int = 0,
+    ) -> PointSet:
+        """Draw ``n_j`` scrambled-Sobol points from each strategy and weight them by the balance
+        heuristic. ``reference(dirs) -> f`` is evaluated here, once."""
+        if not strategies:
+            raise ApproxlabError("The 'strategies' parameter of PointSet must not be empty.")
+        for _, count in strategies:
+            check_positive_int("count", count, owner="PointSet strategy")
+        parts = [
+            np.asarray(sampler.sample(sobol_points(count, 2, seed=s)), dtype=np.float64)
+            for (sampler, count), s in zip(
+                strategies, _stream_seeds(seed, len(strategies)), strict=True
+            )
+        ]
+        dirs = np.concatenate(parts, axis=0)
+        f = np.asarray(reference(dirs), dtype=np.float64)
+        if not np.all(np.isfinite(f)):
+            raise ApproxlabError("The reference returned non-finite values on the point set.")
+        weights = _balance_weights(dirs, strategies)
+        return cls(dirs, f, weights, reference, tuple(strategies), seed)
+
+    @property
+    def size(self) -> int:
+        return int(self.f.size)
+
+    @property
+    def f1(self) -> float:
+        return float(self.weights @ self.f)
+
+    @property
+    def f2(self) -> float:
+        return float(self.weights @ (self.f * self.f))
+
+
+class Objective:
+    """Base class: subclasses implement ``value`` and whichever optional parts they support."""
+
+    has_gradient = False
+    has_residuals = False
+    has_residual_jacobian = False
+    has_em_step = False
+    linear = False
+
+    def value(self, x: np.ndarray) -> float:
+        raise NotImplementedError
+
+    def __call__(self, x: np.ndarray) -> float:
+        return self.value(x)
+
+    def value_and_grad(self, x: np.ndarray) -> tuple[float, np.ndarray]:
+        raise NotImplementedError(f"{type(self).__name__} has no analytic gradient")
+
+    def residuals(self, x: np.ndarray) -> np.ndarray:
+        raise NotImplementedError(f"{type(self).__name__} has no residual form")
+
+    def residuals_and_jacobian(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        raise NotImplementedError(f"{type(self).__name__} has no residual Jacobian")
+
+    def em_step(self, x: np.ndarray) -> np.ndarray:
+        raise NotImplementedError(f"{type(self).__name__} has no EM step")
+
+
+class LobeObjective(Objective):
+    """Monte Carlo error integral between ``model`` and the reference of ``points``.
+
+    norms (d = g - f, all integrals over the sphere):
+      'l1' int |d|,  'l2' int d^2,  'l3' int |d|^3,  'relative-l2' int d^2 / int f^2.
+    The reported relative L2 error of a fit is sqrt(relative-l2).
+
+    ``closed_form`` (L2 norms; default: when the model has ``integral_squared``) uses
+    int d^2 = int f^2 - 2 int f g + int g^2 with int f^2 estimated once, int f g by the point set
+    and int g^2 in closed form. That removes the MC noise of the g^2 term and, unlike the pure MC
+    sum, needs no samples where f = 0 but g is not (e.g. below the horizon), so a reference-only
+    point set is enough. It has no residual form (least-squares methods need ``closed_form=False``).
+
+    Gradients are exact when the model has ``eval_grad`` (and ``integral_squared_grad`` for the
+    closed form). For 'l1' the gradient is the a.e. derivative sign(d) dg/dx.
+
+    ``resample_model=n`` adds n directions drawn from the model *at the current x* with fixed
+    random numbers u (the LTC paper's MIS scheme): each evaluation then samples the model, evaluates
+    the reference at the n new directions, and recomputes the balance weights of all points with
+    the model's pdf at x -- n reference evaluations plus N + n model pdf evaluations per call, and
+    no analytic gradient. The objective stays deterministic (fixed u).
+    """
+
+    def __init__(
+        self,
+        model: Any,
+        points: PointSet,
+        *,
+        norm: str = "l2",
+        closed_form: bool | None = None,
+        resample_model: int = 0,
+    ) -> None:
+        self.model = model
+        self.points = points
+        self.norm = check_choice("norm", norm, NORMS, owner="LobeObjective")
+        self.power = {"l1": 1, "l2": 2, "l3": 3, "relative-l2": 2}[norm]
+        has_sq = hasattr(model, "integral_squared")
+        if closed_form is None:
+            closed_form = self.power == 2 and has_sq and not resample_model
+        if closed_form and (self.power != 2 or not has_sq or resample_model):
+            raise ApproxlabError(
+                "The 'closed_form' parameter of LobeObjective needs an L2 norm, a model with "
+                "integral_squared and no model re-sampling; got "
+                f"norm={norm!r}, integral_squared={'yes' if has_sq else 'no'}, "
+                f"resample_model={resample_model}."
+            )
+        self.closed_form = bool(closed_form)
+        self.resample_model = int(resample_model)
+        if self.resample_model:
+            check_positive_int("resample_model", resample_model, owner="LobeObjective")
+            self._u = sobol_points(self.resample_model, 2, seed=_stream_seeds(points.seed, 2)[1])
+        f2 = points.f2
+        if norm == "relative-l2" and not f2 > 0:
+            raise ApproxlabError("The relative L2 norm needs a reference with int f^2 > 0.")
+        self.scale = 1.0 / f2 if norm == "relative-l2" else 1.0
+        self.has_gradient = hasattr(model, "eval_grad") and not self.resample_model
+        if self.closed_form:
+            self.has_gradient = self.has_gradient and hasattr(model, "integral_squared_grad")
+        self.has_residuals = self.power == 2 and not self.closed_form
+        self.has_residual_jacobian = self.has_residuals and self.has_gradient
+
+    def _quadrature(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(dirs, f, w) used at x: the fixed set, extended by model samples when re-sampling."""
+        p = self.points
+        if not self.resample_model:
+            return p.dirs, p.f, p.weights
+        new = np.asarray(self.model.sample(x, self._u), dtype=np.float64)
+        dirs = np.concatenate([p.dirs, new], axis=0)
+        f = np.concatenate([p.f, np.asarray(p.reference(new), dtype=np.float64)])
+        extra = self.resample_model * np.asarray(self.model.pdf(x, dirs), dtype=np.float64)
+        return dirs, f, _balance_weights(dirs, p.strategies, extra)
+
+    def value(self, x: np.ndarray) -> float:
+        x = np.asarray(x, dtype=np.float64)
+        dirs, f, w = self._quadrature(x)
+        g = np.asarray(self.model.eval(x, dirs), dtype=np.float64)
+        if self.closed_form:
+            total = (
+                self.points.f2 - 2.0 * float(w @ (f * g)) + float(self.model.integral_squared(x))
+            )
+        else:
+            d = np.abs(g - f)
+            total = float(w @ (d if self.power == 1 else d**self.power))
+        return self.scale * total
+
+    def value_and_grad(self, x: np.ndarray) -> tuple[float, np.ndarray]:
+        if not self.has_gradient:
+            return super().value_and_grad(x)
+        x = np.asarray(x, dtype=np.float64)
+        p = self.points
+        g, jac = self.model.eval_grad(x, p.dirs)
+        if self.closed_form:
+            value = (
+                p.f2 - 2.0 * float(p.weights @ (p.f * g)) + float(self.model.integral_squared(x))
+            )
+            grad = -2.0 * (p.weights * p.f) @ jac + self.model.integral_squared_grad(x)
+            return self.scale * value, self.scale * np.asarray(grad, dtype=np.float64)
+        d = g - p.f
+        a = np.abs(d)
+        # d/dx |d|^p = p |d|^(p-1) sign(d) dg/dx
+        value = float(p.weights @ (a if self.power == 1 else a**self.power))
+        slope = self.power * np.sign(d) * (a ** (self.power - 1) if self.power > 1 else 1.0)
+        return self.scale * value, self.scale * ((p.weights * slope) @ jac)
+
+    def residuals(self, x: np.ndarray) -> np.ndarray:
+        if not self.has_residuals:
+            return super().residuals(x)
+        x = np.asarray(x, dtype=np.float64)
+        dirs, f, w = self._quadrature(x)
+        g = np.asarray(self.model.eval(x, dirs), dtype=np.float64)
+        return np.sqrt(self.scale * w) * (g - f)
+
+    def residuals_and_jacobian(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if not self.has_residual_jacobian:
+            return super().residuals_and_jacobian(x)
+        p = self.points
+        g, jac = self.model.eval_grad(np.asarray(x, dtype=np.float64), p.dirs)
+        s = np.sqrt(self.scale * p.weights)
+        return s * (g - p.f), s[:, None] * jac
+
+    def relative_l2(self, x: np.ndarray) -> float:
+        """sqrt(int (f-g)^2 / int f^2) at x: the error reported per cell (closed form for int g^2
+        when the model has it, clipped at 0 against MC round-off)."""
+        x = np.asarray(x, dtype=np.float64)
+        dirs, f, w = self._quadrature(x)
+        g = np.asarray(self.model.eval(x, dirs), dtype=np.float64)
+        if hasattr(self.model, "integral_squared") and not self.resample_model:
+            sq = self.points.f2 - 2.0 * float(w @ (f * g)) + float(self.model.integral_squared(x))
+        else:
+            sq = float(w @ (g - f) ** 2)
+        return float(np.sqrt(max(sq, 0.0) / self.points.f2))
+
+
+class ResidualObjective(Objective):
+    """Curve fit of tabulated data: r = weights * (fn(xdata, x) - ydata), value = sum r^2.
+
+    ``fn(xdata, params) -> (M,)`` is vectorized over the data; ``jac(xdata, params) -> (M, P)``
+    is optional. ``linear=True`` declares fn affine in params (required by the 'linear' method,
+    which checks it).
+    """
+
+    def __init__(
+        self,
+        fn: Callable[[np.ndarray, np.ndarray], np.ndarray],
+        xdata: np.ndarray,
+        ydata: np.ndarray,
+        *,
+        weights: np.ndarray | None = None,
+        jac: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
+        linear: bool = False,
+    ) -> None:
+        self.fn = fn
+        self.xdata = np.asarray(xdata, dtype=np.float64)
+        self.ydata = np.asarray(ydata, dtype=np.float64).ravel()
+        w = np.ones_like(self.ydata) if weights is None else np.asarray(weights, dtype=np.float64)
+        if w.shape != self.ydata.shape or not np.all(np.isfinite(w)) or np.any(w < 0):
+            raise ApproxlabError(
+                "The 'weights' parameter of ResidualObjective must be finite, >= 0 and shaped "
+                f"like ydata {self.ydata.shape}; got shape {w.shape}."
+            )
+        if not np.all(np.isfinite(self.ydata)):
+            raise ApproxlabError("The 'ydata' parameter of ResidualObjective must be finite.")
+        self.weights = w
+        self.jac = jac
+        self.linear = bool(linear)
+        self.has_residuals = True
+        self.has_residual_jacobian = jac is not None
+        self.has_gradient = jac is not None
+
+    def residuals(self, x: np.ndarray) -> np.ndarray:
+        y = np.asarray(self.fn(self.xdata, np.asarray(x, dtype=np.float64)), dtype=np.float64)
+        return self.weights * (y.ravel() - self.ydata)
+
+    def value(self, x: np.ndarray) -> float:
+        r = self.residuals(x)
+        return float(r @ r)
+
+    def residuals_and_jacobian(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if self.jac is None:
+            return super().residuals_and_jacobian(x)
+        jac = np.asarray(self.jac(self.xdata, np.asarray(x, dtype=np.float64)), dtype=np.float64)
+        return self.residuals(x), self.weights[:, None] * jac
+
+    def value_and_grad(self, x: np.ndarray) -> tuple[float, np.ndarray]:
+        r, jac = self.residuals_and_jacobian(x)
+        return float(r @ r), 2.0 * (r @ jac)

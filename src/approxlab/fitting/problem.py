@@ -1,0 +1,235 @@
+"""Cell problems for domain sweeps: fit a lobe model to the GGX lobe of one (roughness, cos_theta)
+cell, or a curve to tabulated data. Both are picklable (plain configuration; everything heavy is
+built inside ``fit_cell``) and follow the cell-problem contract: ``param_names`` and
+``fit_cell(coords, hint, seed) -> CellResult``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import numpy as np
+
+from ..errors import ApproxlabError, check_choice, check_positive_int, check_range
+from ..sphere import view_direction
+from .constraints import integral_constraint
+from .objectives import NORMS, LobeObjective, PointSet, ResidualObjective
+from .optimizers import method_info
+from .parameters import Parameters
+from .result import CellResult
+from .starts import StartPlan, fit_from_starts
+
+
+class GGXLobe:
+    """The GGX lobe of one view as a reference: ``__call__(l)`` is f(v, l) and ``sample``/``pdf``
+    are its VNDF sampler, bound to v = view_direction(mu)."""
+
+    def __init__(self, roughness: float, mu: float, *, g2: str = "height-correlated") -> None:
+        from ..references.ggx import GGX
+
+        self.ggx = GGX(roughness, g2=g2)
+        self.view = view_direction(mu)
+
+    def __call__(self, dirs: np.ndarray) -> np.ndarray:
+        return self.ggx.eval(self.view, dirs)
+
+    def sample(self, u: np.ndarray) -> np.ndarray:
+        return self.ggx.sample(self.view, u)
+
+    def pdf(self, dirs: np.ndarray) -> np.ndarray:
+        return self.ggx.pdf(self.view, dirs)
+
+
+class LobeFitProblem:
+    """Fit ``model`` to the GGX lobe of the cell {'roughness': r, 'cos_theta': mu}.
+
+    The point set holds ``samples`` directions: a fraction ``1 - defensive`` drawn by VNDF from the
+    lobe and ``defensive`` uniformly on the sphere, combined by the balance heuristic; the uniform
+    part makes the pure-MC norms see the model where the lobe is 0 (below the horizon), which the
+    closed-form L2 path does not need. The cell seed draws the point set, so a seeded sweep
+    repeats bit for bit. ``albedo_constraint`` adds "the model's integral equals the lobe's albedo"
+    (estimated on the point set); methods without native constraints eliminate ``solve_for``
+    (affine: an amplitude). The reported error is the relative L2 error sqrt(int (f-g)^2 / int f^2).
+    """
+
+    def __init__(
+        self,
+        model: Any,
+        *,
+        samples: int = 4096,
+        defensive: float = 0.1,
+        norm: str = "l2",
+        closed_form: bool | None = None,
+        resample_model: int = 0,
+        method: str = "lbfgsb",
+        options: Mapping[str, Any] | None = None,
+        starts: StartPlan | None = None,
+        max_nfev: int | None = None,
+        g2: str = "height-correlated",
+        albedo_constraint: bool = False,
+        solve_for: str | None = None,
+    ) -> None:
+        self.model = model
+        self.param_names = tuple(model.param_names)
+        self.samples = check_positive_int("samples", samples, owner="LobeFitProblem", minimum=16)
+        self.defensive = float(check_range("defensive", defensive, 0.0, 1.0, high_open=True))
+        self.norm = check_choice("norm", norm, NORMS, owner="LobeFitProblem")
+        self.closed_form = closed_form
+        self.resample_model = check_positive_int(
+            "resample_model", resample_model, owner="LobeFitProblem", minimum=0
+        )
+        self.method = method_info(method).name
+        self.options = dict(options or {})
+        self.starts = starts or StartPlan()
+        self.max_nfev = max_nfev
+        self.g2 = check_choice("g2", g2, ("height-correlated", "separable"), owner="LobeFitProblem")
+        self.albedo_constraint = bool(albedo_constraint)
+        self.solve_for = solve_for
+
+    @property
+    def config(self) -> dict[str, Any]:
+        """What decides the numbers (for the sweep's config hash)."""
+        return {
+            "problem": "lobe-fit",
+            "model": type(self.model).__qualname__,
+            "model_config": getattr(self.model, "config", None),
+            "param_names": list(self.param_names),
+            "samples": self.samples,
+            "defensive": self.defensive,
+            "norm": self.norm,
+            "closed_form": self.closed_form,
+            "resample_model": self.resample_model,
+            "method": self.method,
+            "options": self.options,
+            "starts": self.starts.to_dict(),
+            "max_nfev": self.max_nfev,
+            "g2": self.g2,
+            "albedo_constraint": self.albedo_constraint,
+            "solve_for": self.solve_for,
+        }
+
+    def _cell(self, coords: Mapping[str, float]) -> tuple[float, float]:
+        missing = {"roughness", "cos_theta"} - set(coords)
+        if missing:
+            raise ApproxlabError(
+                f"The 'coords' of LobeFitProblem need 'roughness' and 'cos_theta'; "
+                f"missing {sorted(missing)}."
+            )
+        return float(coords["roughness"]), float(coords["cos_theta"])
+
+    def point_set(self, coords: Mapping[str, float], seed: int) -> PointSet:
+        """The cell's fixed point set (VNDF + defensive uniform sphere, balance heuristic)."""
+        from ..references.sampling import UniformSphere
+
+        roughness, mu = self._cell(coords)
+        lobe = GGXLobe(roughness, mu, g2=self.g2)
+        n_uniform = round(self.samples * self.defensive)
+        strategies = [(lobe, self.samples - n_uniform)]
+        if n_uniform:
+            strategies.append((UniformSphere(), n_uniform))
+        return PointSet.importance(lobe, strategies, seed=seed)
+
+    def objective(self, coords: Mapping[str, float], seed: int) -> LobeObjective:
+        return LobeObjective(
+            self.model,
+            self.point_set(coords, seed),
+            norm=self.norm,
+            closed_form=self.closed_form,
+            resample_model=self.resample_model,
+        )
+
+    def fit_cell(self, coords: dict[str, float], hint: np.ndarray | None, seed: int) -> CellResult:
+        from ..references.ggx import alpha_from_roughness
+
+        roughness, mu = self._cell(coords)
+        objective = self.objective(coords, seed)
+        albedo = objective.points.f1
+        context = {"view": view_direction(mu), "alpha": float(alpha_from_roughness(roughness))}
+        if albedo > 0:
+            context["albedo"] = albedo
+        guess = np.asarray(self.model.guess(**context), dtype=np.float64)
+        parameters = Parameters.from_values(
+            self.param_names, guess, self.model.default_bounds(**context)
+        )
+        constraints = ()
+        if self.albedo_constraint:
+            constraints = (
+                integral_constraint(self.model, albedo, solve_for=self.solve_for, affine=True),
+            )
+        starts, spent = self.starts.starts(objective, parameters, guess=guess, hint=hint, seed=seed)
+        best, results = fit_from_starts(
+            objective,
+            parameters,
+            starts,
+            self.method,
+            options=self.options,
+            seed=seed,
+            max_nfev=self.max_nfev,
+            constraints=constraints,
+            extra_nfev=spent,
+        )
+        return CellResult.from_fit(
+            best, objective.relative_l2(best.x), starts=tuple(r.start for r in results)
+        )
+
+
+class CurveFitProblem:
+    """Fit ``fn(xdata, params)`` to tabulated ``ydata`` for each cell, where ``data(coords, seed)
+    -> (xdata, ydata, weights or None)`` produces the cell's data (a picklable callable) and
+    ``guess(coords) -> params`` the start. The reported error is the relative RMS residual
+    |r| / |w y|."""
+
+    def __init__(
+        self,
+        fn: Callable[[np.ndarray, np.ndarray], np.ndarray],
+        param_names: tuple[str, ...],
+        data: Callable[[Mapping[str, float], int], tuple[np.ndarray, np.ndarray, Any]],
+        guess: Callable[[Mapping[str, float]], np.ndarray],
+        *,
+        bounds: list[tuple[float, float]] | None = None,
+        jac: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
+        method: str = "trf",
+        options: Mapping[str, Any] | None = None,
+        starts: StartPlan | None = None,
+        max_nfev: int | None = None,
+    ) -> None:
+        self.fn, self.param_names, self.data, self.guess = fn, tuple(param_names), data, guess
+        self.bounds, self.jac = bounds, jac
+        self.method = method_info(method).name
+        self.options = dict(options or {})
+        self.starts = starts or StartPlan()
+        self.max_nfev = max_nfev
+
+    @property
+    def config(self) -> dict[str, Any]:
+        return {
+            "problem": "curve-fit",
+            "fn": getattr(self.fn, "__qualname__", repr(self.fn)),
+            "param_names": list(self.param_names),
+            "bounds": self.bounds,
+            "method": self.method,
+            "options": self.options,
+            "starts": self.starts.to_dict(),
+            "max_nfev": self.max_nfev,
+        }
+
+    def fit_cell(self, coords: dict[str, float], hint: np.ndarray | None, seed: int) -> CellResult:
+        xdata, ydata, weights = self.data(coords, seed)
+        objective = ResidualObjective(self.fn, xdata, ydata, weights=weights, jac=self.jac)
+        guess = np.asarray(self.guess(coords), dtype=np.float64)
+        parameters = Parameters.from_values(self.param_names, guess, self.bounds)
+        starts, spent = self.starts.starts(objective, parameters, guess=guess, hint=hint, seed=seed)
+        best, results = fit_from_starts(
+            objective,
+            parameters,
+            starts,
+            self.method,
+            options=self.options,
+            seed=seed,
+            max_nfev=self.max_nfev,
+            extra_nfev=spent,
+        )
+        scale = float(np.linalg.norm(objective.weights * objective.ydata))
+        error = float(np.sqrt(best.fun)) / scale if scale > 0 else float(np.sqrt(best.fun))
+        return CellResult.from_fit(best, error, starts=tuple(r.start for r in results))

@@ -1,0 +1,158 @@
+"""Starting points and fits from several starts.
+
+Strategies (each start carries a label that ends up in ``FitResult.start``/``CellResult.start``):
+  'guess'         the model's guess near the expected solution (or the given values: 'given');
+  'scan-1'..'k'   the k lowest of a seeded scrambled-Sobol scan of the free parameters' box
+                  (every scan evaluation counts in the cell's nfev);
+  'continuation'  the neighbouring cell's solution (the sweep's ``hint``), clipped into the box.
+Every start is refined by the same method and the lowest objective wins, so a continuation never
+beats a cold start that is better (ties go to the earlier start: guess, then scan, then hint).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from ..errors import ApproxlabError, check_positive_int
+from ..sphere import sobol_points
+from .constraints import EqualityConstraint
+from .objectives import Objective
+from .optimizers import minimize
+from .parameters import ParameterMap, Parameters
+from .result import FitResult
+
+
+@dataclass(frozen=True)
+class Start:
+    """A labelled full parameter vector to start from."""
+
+    label: str
+    x: np.ndarray
+
+
+def scan(
+    objective: Objective,
+    parameters: Parameters,
+    *,
+    candidates: int = 64,
+    keep: int = 3,
+    seed: int = 0,
+) -> list[Start]:
+    """The ``keep`` lowest of ``candidates`` scrambled-Sobol points in the free box."""
+    candidates = check_positive_int("candidates", candidates, owner="scan")
+    keep = check_positive_int("keep", keep, owner="scan")
+    pmap = ParameterMap(parameters, transform=False)
+    lo, hi = pmap.lower, pmap.upper
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+        raise ApproxlabError("A domain scan needs finite bounds on every free parameter.")
+    points = lo + sobol_points(candidates, pmap.size, seed=seed) * (hi - lo)
+    xs = [pmap.full(p) for p in points]
+    values = np.array([objective.value(x) for x in xs])
+    values = np.where(np.isfinite(values), values, np.inf)
+    best = np.argsort(values, kind="stable")[:keep]
+    return [Start(f"scan-{i + 1}", xs[j]) for i, j in enumerate(best)]
+
+
+@dataclass(frozen=True)
+class StartPlan:
+    """Which starts to try per cell: the guess, a scan keeping ``scan`` points out of
+    ``scan_candidates``, and the continuation hint when one is given."""
+
+    guess: bool = True
+    scan: int = 0
+    scan_candidates: int = 64
+    continuation: bool = True
+
+    def __post_init__(self) -> None:
+        if self.scan:
+            check_positive_int("scan", self.scan, owner="StartPlan")
+        check_positive_int("scan_candidates", self.scan_candidates, owner="StartPlan")
+        if self.scan > self.scan_candidates:
+            raise ApproxlabError(
+                f"The 'scan' parameter of StartPlan must be <= scan_candidates "
+                f"({self.scan_candidates}); got {self.scan}."
+            )
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "guess": self.guess,
+            "scan": self.scan,
+            "scan_candidates": self.scan_candidates,
+            "continuation": self.continuation,
+        }
+
+    def starts(
+        self,
+        objective: Objective,
+        parameters: Parameters,
+        *,
+        guess: np.ndarray | None = None,
+        hint: np.ndarray | None = None,
+        seed: int = 0,
+    ) -> tuple[list[Start], int]:
+        """The starts of this plan and the number of objective evaluations the scan spent."""
+        out: list[Start] = []
+        if self.guess:
+            x = parameters.values if guess is None else np.asarray(guess, dtype=np.float64)
+            out.append(Start("guess" if guess is not None else "given", x))
+        spent = 0
+        if self.scan:
+            out += scan(
+                objective, parameters, candidates=self.scan_candidates, keep=self.scan, seed=seed
+            )
+            spent = self.scan_candidates
+        if self.continuation and hint is not None:
+            out.append(Start("continuation", np.asarray(hint, dtype=np.float64)))
+        if not out:
+            raise ApproxlabError(
+                "The StartPlan gives no start: enable 'guess' or 'scan' (or pass a hint)."
+            )
+        return out, spent
+
+
+def fit_from_starts(
+    objective: Objective,
+    parameters: Parameters,
+    starts: Sequence[Start],
+    method: str,
+    *,
+    options: Mapping[str, Any] | None = None,
+    seed: int = 0,
+    max_nfev: int | None = None,
+    constraints: Sequence[EqualityConstraint] = (),
+    callback: Callable[[np.ndarray, float], Any] | None = None,
+    extra_nfev: int = 0,
+) -> tuple[FitResult, list[FitResult]]:
+    """Run ``method`` from every start (``max_nfev`` per start; starts are clipped into the
+    bounds) and return the best result, whose nfev/nit/njev are the totals over all starts plus
+    ``extra_nfev`` (e.g. the scan), and the individual results."""
+    if not starts:
+        raise ApproxlabError("The 'starts' parameter of fit_from_starts must not be empty.")
+    seeds = np.random.SeedSequence(seed).generate_state(len(starts))
+    results = []
+    for start, s in zip(starts, seeds, strict=True):
+        results.append(
+            minimize(
+                objective,
+                parameters.with_values(start.x, clip=True),
+                method,
+                options=options,
+                seed=int(s),
+                max_nfev=max_nfev,
+                constraints=constraints,
+                callback=callback,
+                start=start.label,
+            )
+        )
+    best = min(results, key=lambda r: r.fun)  # min keeps the first of equal values
+    total = replace(
+        best,
+        nfev=sum(r.nfev for r in results) + extra_nfev,
+        njev=sum(r.njev for r in results),
+        nit=sum(r.nit for r in results),
+    )
+    return total, results
