@@ -228,3 +228,20 @@ def test_bad_input_messages() -> None:
         with pytest.raises(ApproxlabError) as err:
             call()
         assert str(err.value) == message
+
+
+@pytest.mark.parametrize(("mu", "alpha"), [(1.0, 0.05), (0.5, 0.3), (0.1, 0.8), (0.02, 1.0)])
+def test_weak_white_furnace(mu: float, alpha: float) -> None:
+    """Heitz 2014: int G1(v) max(0, v.h) D(h) dh = n.v, i.e. D and Lambda are consistent (the
+    projected visible microfacet area equals the projected macro area). The integrand is even in
+    phi (v lies in the xz-plane), so twice the half range; the kink along v.h = 0 makes tight
+    cubature slow, hence rtol 1e-7 against a 1e-5 check."""
+    v = view_direction(mu)
+
+    def integrand(x: np.ndarray) -> np.ndarray:
+        h = spherical_to_cartesian(x[:, 0], x[:, 1])
+        return g1(v, alpha) * np.maximum(h @ v, 0.0) * ndf(h, alpha) * np.sin(x[:, 0])
+
+    res = cubature(integrand, [0.0, 0.0], [np.pi / 2, np.pi], rtol=1e-7, atol=1e-9,
+                   points=[np.array([np.arctan(alpha), 0.0])])  # fmt: skip
+    assert 2.0 * res.estimate == pytest.approx(mu, rel=1e-5)
