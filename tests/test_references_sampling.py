@@ -76,18 +76,20 @@ def test_chi2_every_sampler(name: str, alpha: float | None, theta: float) -> Non
 
 @pytest.mark.parametrize(("name", "alpha", "theta"), CASES)
 def test_pdf_integrates_to_one(name: str, alpha: float | None, theta: float) -> None:
-    """Adaptive cubature over (theta, phi) of the whole sphere, split at the lobe's peak and at
-    the NDF sampler's singularity l = -v; 1e-6 is far above the reported cubature error."""
+    """Adaptive cubature over the sphere, not using the sampler. Every pdf here is even in phi
+    (v lies in the xz-plane), so twice the half range phi in [0, pi], which puts the lobe's peak
+    and the NDF sampler's singularity at l = -v on its edge; split at their polar angles. 1e-6 is
+    far above the cubature's reported error."""
     sampler, v = _make(name, alpha), _view(theta)
     t = np.radians(theta)
 
     def integrand(x: np.ndarray) -> np.ndarray:
         return sampler.pdf(spherical_to_cartesian(x[:, 0], x[:, 1]), v) * np.sin(x[:, 0])
 
-    points = [np.array([t, 0.0]), np.array([np.pi - t, np.pi]), np.array([np.pi / 2, 0.0])]
-    res = cubature(integrand, [0.0, 0.0], [np.pi, 2 * np.pi], rtol=1e-8, atol=1e-9, points=points)
+    points = [np.array([t, np.pi / 2]), np.array([np.pi - t, np.pi / 2])]
+    res = cubature(integrand, [0.0, 0.0], [np.pi, np.pi], rtol=1e-8, atol=1e-9, points=points)
     assert res.status == "converged"
-    assert res.estimate == pytest.approx(1.0, abs=1e-6)
+    assert 2.0 * res.estimate == pytest.approx(1.0, abs=1e-6)
 
 
 @pytest.mark.parametrize(("name", "alpha", "theta"), CASES)

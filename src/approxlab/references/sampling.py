@@ -51,24 +51,32 @@ def _polar(cos_theta: np.ndarray, phi: np.ndarray) -> np.ndarray:
 
 
 def _sample_visible_normal(v: np.ndarray, alpha: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """Microfacet normals h with density D_v(h) (for v_z > 0; see the derivation above)."""
-    alpha = alpha[..., None]
-    vh = normalize(np.concatenate([alpha * v[..., :2], v[..., 2:]], -1))
-    lensq = vh[..., 0] ** 2 + vh[..., 1] ** 2
+    """Microfacet normals h with density D_v(h) (for v_z > 0; see the derivation above).
+
+    Written per component (no (..., 3) temporaries): it is the hot loop of the integrals.
+    """
+    # stretched view V_h
+    sx, sy, sz = alpha * v[..., 0], alpha * v[..., 1], v[..., 2]
+    inv = _div(1.0, np.sqrt(sx * sx + sy * sy + sz * sz))
+    sx, sy, sz = sx * inv, sy * inv, sz * inv
+    # orthonormal basis (T1, T2, V_h), T1 = normalize(z x V_h) or x when V_h = z
+    lensq = sx * sx + sy * sy
     inv_len = _div(1.0, np.sqrt(lensq))
-    t1_axis = np.stack(
-        [np.where(lensq > 0, -vh[..., 1] * inv_len, 1.0), vh[..., 0] * inv_len, 0.0 * lensq], -1
-    )
-    t2_axis = np.cross(vh, t1_axis)
+    t1x, t1y = np.where(lensq > 0, -sy * inv_len, 1.0), sx * inv_len
+    t2x, t2y, t2z = -sz * t1y, sz * t1x, sx * t1y - sy * t1x  # V_h x T1
+    # uniform disk point, warped onto the visible half-disk, lifted onto the hemisphere
     r = np.sqrt(u[..., 0])
     phi = 2.0 * np.pi * u[..., 1]
-    t1 = r * np.cos(phi)
-    t2 = r * np.sin(phi)
-    s = 0.5 * (1.0 + vh[..., 2])
-    t2 = (1.0 - s) * np.sqrt(np.maximum(0.0, 1.0 - t1 * t1)) + s * t2
-    t3 = np.sqrt(np.maximum(0.0, 1.0 - t1 * t1 - t2 * t2))
-    nh = t1[..., None] * t1_axis + t2[..., None] * t2_axis + t3[..., None] * vh
-    return normalize(np.concatenate([alpha * nh[..., :2], np.maximum(0.0, nh[..., 2:])], -1))
+    p1, p2 = r * np.cos(phi), r * np.sin(phi)
+    s = 0.5 * (1.0 + sz)
+    p2 = (1.0 - s) * np.sqrt(np.maximum(0.0, 1.0 - p1 * p1)) + s * p2
+    p3 = np.sqrt(np.maximum(0.0, 1.0 - p1 * p1 - p2 * p2))
+    # back to the unstretched configuration
+    hx = alpha * (p1 * t1x + p2 * t2x + p3 * sx)
+    hy = alpha * (p1 * t1y + p2 * t2y + p3 * sy)
+    hz = np.maximum(0.0, p2 * t2z + p3 * sz)
+    inv = _div(1.0, np.sqrt(hx * hx + hy * hy + hz * hz))
+    return np.stack([hx * inv, hy * inv, hz * inv], -1)
 
 
 def _sample_vndf(v: np.ndarray, alpha: np.ndarray, u: np.ndarray) -> np.ndarray:
