@@ -272,16 +272,18 @@ class LobeObjective(Objective):
         return s * (g - p.f), s[:, None] * jac
 
     def relative_l2(self, x: np.ndarray) -> float:
-        """sqrt(int (f-g)^2 / int f^2) at x: the error reported per cell (closed form for int g^2
-        when the model has it, clipped at 0 against MC round-off)."""
+        """sqrt(int (f-g)^2 / int f^2) at x: the error reported per cell.
+
+        Always the pure MC sum sum_i w_i (g_i - f_i)^2 / sum_i w_i f_i^2: its noise shrinks with
+        the error itself (it is exactly 0 at g = f), whereas the closed form's estimate
+        int f^2 - 2 int f g + int g^2 carries the MC noise eps of int f^2 even at g = f, a floor of
+        sqrt(eps) (~2% at 8192 points) on the reported error. It is unbiased when the point set's
+        strategies cover where g > 0 (a defensive uniform part, or model re-sampling).
+        """
         x = np.asarray(x, dtype=np.float64)
         dirs, f, w = self._quadrature(x)
         g = np.asarray(self.model.eval(x, dirs), dtype=np.float64)
-        if hasattr(self.model, "integral_squared") and not self.resample_model:
-            sq = self.points.f2 - 2.0 * float(w @ (f * g)) + float(self.model.integral_squared(x))
-        else:
-            sq = float(w @ (g - f) ** 2)
-        return float(np.sqrt(max(sq, 0.0) / self.points.f2))
+        return float(np.sqrt(float(w @ (g - f) ** 2) / float(w @ (f * f))))
 
 
 class ResidualObjective(Objective):

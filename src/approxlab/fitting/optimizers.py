@@ -6,6 +6,10 @@ objective in a :class:`Run` that counts evaluations, enforces the budget ``max_n
 user's callback, rejects non-finite values and keeps the best point seen, and returns a
 :class:`FitResult` that is never worse than the start.
 
+Every call into the objective (a value, a value with its gradient, residuals, a residual Jacobian)
+counts once in ``nfev`` and in the budget ``max_nfev``; ``njev`` counts the calls that also
+returned derivatives. Each call's value is offered as a candidate best point.
+
 The callback is called after *every* objective evaluation as ``callback(x, fun)`` with the model's
 full vector; a truthy return value stops the method (status ``STATUS_CALLBACK``). Calling it per
 evaluation (not per iteration) is what makes it work the same way for every method. Stopping uses a
@@ -219,13 +223,11 @@ class Run:
         return float(value), self.map.jacobian(z).T @ np.asarray(gx, dtype=np.float64)
 
     def grad(self, z: np.ndarray) -> np.ndarray:
-        """Gradient in z: exact when the objective has one (counts njev), else central
-        differences (each difference evaluation counts in nfev and the budget)."""
+        """Gradient in z: exact when the objective has one, else central differences (each of
+        those evaluations counts too)."""
         z = np.asarray(z, dtype=np.float64)
         if self.has_gradient:
-            x = self.map.full(z)
-            self.njev += 1
-            return self.map.jacobian(z).T @ np.asarray(self.objective.value_and_grad(x)[1])
+            return self.fun_and_grad(z)[1]
         out = np.empty_like(z)
         for i in range(z.size):
             h = np.finfo(float).eps ** (1 / 3) * max(1.0, abs(z[i]))
@@ -246,9 +248,12 @@ class Run:
         return r
 
     def residual_jac(self, z: np.ndarray) -> np.ndarray:
+        self._spend()
         x = self.map.full(z)
+        r, jac = self.objective.residuals_and_jacobian(x)
         self.njev += 1
-        return self.objective.residuals_and_jacobian(x)[1] @ self.map.jacobian(z)
+        self._record(x, float(r @ r))
+        return np.asarray(jac, dtype=np.float64) @ self.map.jacobian(z)
 
     def scipy_constraints(self) -> list[dict[str, Any]]:
         """The native constraints as scipy dicts in z."""

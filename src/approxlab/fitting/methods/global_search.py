@@ -19,11 +19,6 @@ def _box(run: Run) -> tuple[np.ndarray, np.ndarray]:
     return np.array([b[0] for b in run.bounds]), np.array([b[1] for b in run.bounds])
 
 
-def _local_kwargs(run: Run) -> dict[str, Any]:
-    """What the library's own local polish (L-BFGS-B) gets: the bounds and our gradient."""
-    return {"method": "L-BFGS-B", "bounds": run.bounds, "jac": run.scipy_jac()}
-
-
 def _differential_evolution(run: Run, opts: dict[str, Any]) -> Outcome:
     res = differential_evolution(
         run.fun,
@@ -62,8 +57,9 @@ register(
 
 
 def _dual_annealing(run: Run, opts: dict[str, Any]) -> Outcome:
-    local = _local_kwargs(run)
-    del local["bounds"]  # dual_annealing passes its own bounds to the local search
+    # The annealing evaluates the same function, so the local search gets the gradient separately
+    # (dual_annealing passes its own bounds to it).
+    local = {"method": "L-BFGS-B", "jac": run.scipy_jac()}
     res = dual_annealing(
         run.fun,
         run.bounds,
@@ -114,10 +110,14 @@ def _basin_hopping(run: Run, opts: dict[str, Any]) -> Outcome:
     lo, hi = _box(run)
     opts = dict(opts)
     step = _BoxStep(lo, hi, float(opts.pop("stepsize")), run.rng)
+    # Only the local minimizer calls the function, so with a gradient it gets value and gradient
+    # from one call (jac=True).
+    fun = run.fun_and_grad if run.has_gradient else run.fun
+    local = {"method": "L-BFGS-B", "bounds": run.bounds, "jac": True if run.has_gradient else None}
     res = basinhopping(
-        run.fun,
+        fun,
         run.z0,
-        minimizer_kwargs=_local_kwargs(run),
+        minimizer_kwargs=local,
         take_step=step,
         callback=run.tick,
         rng=run.rng,

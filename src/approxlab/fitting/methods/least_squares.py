@@ -18,21 +18,29 @@ from ..result import STATUS_CONVERGED
 LINEARITY_RTOL = 1e-7
 
 
+def _probe_step(z: float, lo: float, hi: float) -> float:
+    """A step of order max(1, |z|) from z that stays inside [lo, hi]."""
+    step = max(1.0, abs(z))
+    for target in (z + step, z - step, 0.5 * (lo + hi), hi, lo):
+        if lo <= target <= hi and target != z and np.isfinite(target):
+            return float(target - z)
+    raise ApproxlabError(f"Cannot probe a parameter fixed by its bounds [{lo:g}, {hi:g}].")
+
+
 def _linear(run: Run, opts: dict[str, Any]) -> Outcome:
     """Residuals r(z) = r0 + A (z - z0) are probed column by column (one evaluation per free
     parameter, unit-scaled steps), then min |r|^2 is solved by numpy lstsq (SVD, minimum-norm
     solution when A is rank deficient) or, with finite bounds, by scipy lsq_linear (BVLS)."""
     z0 = run.z0
+    lo = np.array([b[0] for b in run.bounds])
+    hi = np.array([b[1] for b in run.bounds])
     r0 = run.residuals(z0)
     cols = []
     for j in range(z0.size):
-        step = max(1.0, abs(z0[j]))
         e = np.zeros_like(z0)
-        e[j] = step
-        cols.append((run.residuals(z0 + e) - r0) / step)
+        e[j] = _probe_step(z0[j], lo[j], hi[j])
+        cols.append((run.residuals(z0 + e) - r0) / e[j])
     a = np.stack(cols, axis=1)
-    lo = np.array([b[0] for b in run.bounds])
-    hi = np.array([b[1] for b in run.bounds])
     if np.all(np.isinf(lo)) and np.all(np.isinf(hi)):
         dz, _, rank, _ = np.linalg.lstsq(a, -r0, rcond=None)
         z = z0 + dz

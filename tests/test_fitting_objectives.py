@@ -1,0 +1,205 @@
+"""Objectives: MIS point sets, the closed-form vs Monte Carlo L2 paths against exact SG integrals,
+analytic gradients against finite differences, determinism, model re-sampling, residuals."""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+import pytest
+
+from approxlab.errors import ApproxlabError
+from approxlab.fitting.mixture import MixtureLikelihood, VMFMixture, mean_resultant_kappa
+from approxlab.fitting.objectives import LobeObjective, ModelSampler, PointSet, ResidualObjective
+from approxlab.references.sampling import UniformSphere
+from tests._fitting_models import DECAY_TRUTH, DECAY_X, SGSum, _one_blas_thread, decay, decay_jac
+
+__all__ = ["_one_blas_thread"]  # the autouse fixture
+
+MODEL = SGSum(2)
+F_PARAMS = np.array([2.0, 0.5, 0.3, 10.0, 1.0, 1.1, -2.0, 25.0])  # the "reference"
+G_PARAMS = np.array([1.6, 0.6, 0.1, 14.0, 1.3, 1.0, -1.7, 18.0])  # a model away from it
+
+
+def reference(dirs):
+    return MODEL.eval(F_PARAMS, dirs)
+
+
+@functools.cache
+def points(n: int = 8192, uniform: int = 1024, seed: int = 0) -> PointSet:
+    strategies = [(ModelSampler(MODEL, F_PARAMS), n - uniform)]
+    if uniform:
+        strategies.append((UniformSphere(), uniform))
+    return PointSet.importance(reference, strategies, seed=seed)
+
+
+def exact_l2(g_params) -> float:
+    """int (f - g)^2 in closed form: the squared integral of the 4-lobe SG sum f + (-g)."""
+    neg = np.array(g_params, dtype=float).reshape(2, 4).copy()
+    neg[:, 0] *= -1.0
+    return SGSum(4).integral_squared(np.concatenate([F_PARAMS, neg.ravel()]))
+
+
+def fd_grad(fun, x, h=1e-6):
+    out = np.empty_like(x)
+    for i in range(x.size):
+        e = np.zeros_like(x)
+        e[i] = h * max(1.0, abs(x[i]))
+        out[i] = (fun(x + e) - fun(x - e)) / (2 * e[i])
+    return out
+
+
+def test_mis_point_set_integrates_known_closed_forms():
+    p = points()
+    # int f and int f^2 in closed form; scrambled Sobol with 8192 points has errors ~1e-4 here,
+    # the 2e-3 tolerance leaves a wide margin while a wrong weight (e.g. no MIS) fails by >10%.
+    assert p.f1 == pytest.approx(MODEL.integral(F_PARAMS), rel=2e-3)
+    assert p.f2 == pytest.approx(MODEL.integral_squared(F_PARAMS), rel=2e-3)
+    # The balance weights: 1 / (n1 p1 + n2 p2), checked at one point by hand.
+    l = p.dirs[:1]
+    by_hand = 1.0 / (7168 * MODEL.pdf(F_PARAMS, l) + 1024 / (4 * np.pi))
+    np.testing.assert_allclose(p.weights[:1], by_hand, rtol=1e-14)
+
+
+def test_closed_form_and_pure_mc_l2_agree_with_the_exact_integral():
+    truth = exact_l2(G_PARAMS)
+    closed = LobeObjective(MODEL, points(), closed_form=True).value(G_PARAMS)
+    mc = LobeObjective(MODEL, points(), closed_form=False).value(G_PARAMS)
+    # MC error of both estimators at N = 8192 is well below 1%: the tolerance is a 1% band.
+    assert closed == pytest.approx(truth, rel=1e-2)
+    assert mc == pytest.approx(truth, rel=1e-2)
+    # Different random point sets give different estimates of the same integral.
+    other = LobeObjective(MODEL, points(seed=1), closed_form=False).value(G_PARAMS)
+    assert other != mc
+    assert other == pytest.approx(truth, rel=1e-2)
+
+
+def test_relative_l2_is_the_scaled_l2_and_the_reported_error():
+    p = points()
+    obj = LobeObjective(MODEL, p, norm="relative-l2", closed_form=True)
+    l2 = LobeObjective(MODEL, p, closed_form=True).value(G_PARAMS)
+    assert obj.value(G_PARAMS) == pytest.approx(l2 / p.f2, rel=1e-14)
+    # The reported error is the pure MC estimate (1% band: its MC error at N = 8192) ...
+    truth = np.sqrt(exact_l2(G_PARAMS) / MODEL.integral_squared(F_PARAMS))
+    assert obj.relative_l2(G_PARAMS) == pytest.approx(truth, rel=1e-2)
+    # ... which is exactly 0 at g = f, while the closed form keeps the MC noise eps of int f^2,
+    # sqrt(|eps|) > 1e-3 here: the reason the report does not use it.
+    assert obj.relative_l2(F_PARAMS) == 0.0
+    assert np.sqrt(abs(obj.value(F_PARAMS))) > 1e-3
+
+
+def test_lp_norms_match_direct_sums():
+    p = points()
+    d = MODEL.eval(G_PARAMS, p.dirs) - p.f
+    for norm, power in (("l1", 1), ("l3", 3)):
+        value = LobeObjective(MODEL, p, norm=norm).value(G_PARAMS)
+        assert value == pytest.approx(float(np.sum(p.weights * np.abs(d) ** power)), rel=1e-13)
+
+
+@pytest.mark.parametrize(
+    ("norm", "closed_form"),
+    [("l2", True), ("l2", False), ("relative-l2", True), ("relative-l2", False), ("l1", False),
+     ("l3", False)],
+)  # fmt: skip
+def test_analytic_gradients_match_finite_differences(norm, closed_form):
+    obj = LobeObjective(MODEL, points(2048, 256), norm=norm, closed_form=closed_form)
+    assert obj.has_gradient
+    value, grad = obj.value_and_grad(G_PARAMS)
+    assert value == pytest.approx(obj.value(G_PARAMS), rel=1e-13)
+    # Central differences (h = 1e-6 relative) are accurate to ~1e-8 relative for smooth norms;
+    # for L1 a kink crossing inside +-h is possible but has probability ~1e-6 per point.
+    np.testing.assert_allclose(grad, fd_grad(obj.value, G_PARAMS), rtol=2e-6, atol=1e-9)
+
+
+def test_residual_form_of_the_mc_l2():
+    obj = LobeObjective(MODEL, points(2048, 256), norm="relative-l2", closed_form=False)
+    r, jac = obj.residuals_and_jacobian(G_PARAMS)
+    assert float(r @ r) == pytest.approx(obj.value(G_PARAMS), rel=1e-13)
+    np.testing.assert_allclose(2 * r @ jac, obj.value_and_grad(G_PARAMS)[1], rtol=1e-12)
+    assert not LobeObjective(MODEL, points(2048, 256), closed_form=True).has_residuals
+
+
+def test_objective_is_deterministic_bit_for_bit():
+    a = LobeObjective(MODEL, PointSet.importance(reference, [(UniformSphere(), 1024)], seed=5))
+    b = LobeObjective(MODEL, PointSet.importance(reference, [(UniformSphere(), 1024)], seed=5))
+    assert np.array_equal(a.points.dirs, b.points.dirs)
+    values = {a.value(G_PARAMS), a.value(G_PARAMS), b.value(G_PARAMS)}
+    assert len(values) == 1
+
+
+class CountingReference:
+    def __init__(self):
+        self.calls = 0
+
+    def __call__(self, dirs):
+        self.calls += 1
+        return reference(dirs)
+
+
+def test_model_resampling_costs_a_reference_call_per_evaluation_and_stays_unbiased():
+    ref = CountingReference()
+    p = PointSet.importance(ref, [(ModelSampler(MODEL, F_PARAMS), 4096)], seed=2)
+    assert ref.calls == 1
+    obj = LobeObjective(MODEL, p, closed_form=False, resample_model=2048)
+    assert not obj.has_gradient and obj.has_residuals
+    first = obj.value(G_PARAMS)
+    assert obj.value(G_PARAMS) == first  # fixed random numbers: deterministic
+    assert ref.calls == 3
+    # The model's samples cover where g > 0 but f ~ 0, so the pure-MC estimate is unbiased
+    # without a defensive uniform part; 2% covers the QMC error of 6144 points here.
+    assert first == pytest.approx(exact_l2(G_PARAMS), rel=2e-2)
+
+
+def test_objective_option_errors():
+    with pytest.raises(ApproxlabError) as err:
+        LobeObjective(MODEL, points(), norm="l4")
+    assert str(err.value) == (
+        "The 'norm' parameter of LobeObjective must be one of 'l1', 'l2', 'l3', 'relative-l2'; "
+        "got 'l4'."
+    )
+    with pytest.raises(ApproxlabError, match="needs an L2 norm, a model with integral_squared"):
+        LobeObjective(MODEL, points(), norm="l1", closed_form=True)
+    with pytest.raises(ApproxlabError, match="must not be empty"):
+        PointSet.importance(reference, [])
+
+
+def test_residual_objective():
+    y = decay(DECAY_X, DECAY_TRUTH)
+    w = np.linspace(1.0, 2.0, y.size)
+    obj = ResidualObjective(decay, DECAY_X, y, weights=w, jac=decay_jac)
+    x = np.array([2.0, 1.0, 0.1])
+    r = obj.residuals(x)
+    np.testing.assert_allclose(r, w * (decay(DECAY_X, x) - y), rtol=1e-15)
+    assert obj.value(x) == pytest.approx(float(r @ r), rel=1e-15)
+    np.testing.assert_allclose(obj.value_and_grad(x)[1], fd_grad(obj.value, x), rtol=1e-7)
+    assert obj.value(DECAY_TRUTH) == 0.0
+    with pytest.raises(ApproxlabError, match="The 'weights' parameter of ResidualObjective"):
+        ResidualObjective(decay, DECAY_X, y, weights=-w)
+
+
+VMF = VMFMixture(2)
+VMF_TRUTH = np.array([0.7, 0.5, 0.2, 20.0, 0.3, 1.4, -2.0, 6.0])
+
+
+def test_vmf_mixture_closed_forms():
+    p = PointSet.importance(
+        lambda d: VMF.eval(VMF_TRUTH, d), [(ModelSampler(VMF, VMF_TRUTH), 4096)], seed=1
+    )
+    # Self-normalized importance sampling from its own pdf: int g = sum w exactly up to QMC error.
+    assert p.f1 == pytest.approx(VMF.integral(VMF_TRUTH), rel=1e-3)
+    g, jac = VMF.eval_grad(VMF_TRUTH, p.dirs[:64])
+    np.testing.assert_allclose(g, VMF.eval(VMF_TRUTH, p.dirs[:64]), rtol=1e-13)
+    fd = np.stack(
+        [fd_grad(lambda x, i=i: VMF.eval(x, p.dirs[i : i + 1])[0], VMF_TRUTH) for i in range(64)]
+    )
+    np.testing.assert_allclose(jac, fd, rtol=1e-6, atol=1e-9)
+    lik = MixtureLikelihood(VMF, p)
+    np.testing.assert_allclose(
+        lik.value_and_grad(VMF_TRUTH)[1], fd_grad(lik.value, VMF_TRUTH), rtol=1e-6, atol=1e-8
+    )
+
+
+def test_vmf_kappa_solves_the_mean_resultant_equation():
+    kappa = np.array([0.05, 1.0, 7.0, 300.0])
+    rbar = 1.0 / np.tanh(kappa) - 1.0 / kappa
+    np.testing.assert_allclose(mean_resultant_kappa(rbar), kappa, rtol=1e-9)
