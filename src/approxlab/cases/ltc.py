@@ -409,3 +409,78 @@ def compare_matrices(table_m: np.ndarray, reference_m: np.ndarray) -> dict[str, 
         "entry_p95": [float(np.percentile(rel[..., k], 95)) for k in range(4)],
         "worst": worst,
     }
+
+
+def independent_errors(
+    tables: list[tuple[np.ndarray, np.ndarray]],
+    *,
+    samples: int = 4096,
+    seed: int = 12345,
+    domain: Domain | None = None,
+) -> np.ndarray:
+    """Relative L3 error of several LTC tables, cell by cell, by one estimator independent of
+    every fit: ``samples`` scrambled-Sobol points from each of the reference's sampler, the
+    uniform sphere and each table's LTC, combined by the balance heuristic (see
+    ltc_kernels.mixture_errors). ``tables`` holds (M (n, n, 3, 3), magnitude (n, n)) pairs.
+    Returns (len(tables), n, n)."""
+    from ..sphere import sobol_points, uniform_sphere
+
+    samples = check_positive_int("samples", samples, owner="independent_errors")
+    if not tables:
+        raise ApproxlabError("The 'tables' parameter of independent_errors must not be empty.")
+    shape = np.asarray(tables[0][1]).shape
+    domain = ltc_domain(shape[0]) if domain is None else domain
+    u_ref = np.ascontiguousarray(sobol_points(samples, 2, seed=seed))
+    u_sph = np.ascontiguousarray(uniform_sphere(sobol_points(samples, 2, seed=seed + 1)))
+    base = cosine_directions(sobol_points(samples, 2, seed=seed + 2))
+    out = np.empty((len(tables), *shape))
+    for index, coords in domain.cells():
+        v, alpha = cell_view(coords["roughness"], coords["cos_theta"])
+        ms = np.ascontiguousarray(np.stack([np.asarray(m)[index] for m, _ in tables]))
+        mags = np.array([float(np.asarray(g)[index]) for _, g in tables])
+        out[(slice(None), *index)] = K.mixture_errors(
+            ms, mags, v[0], v[2], alpha, u_ref, u_sph, base
+        )
+    return out
+
+
+def mis_error_numpy(
+    params: np.ndarray,
+    roughness: float,
+    cos_theta: float,
+    *,
+    samples: int = 32,
+    power: int = 3,
+    average_dir: np.ndarray | None = None,
+    magnitude: float | None = None,
+) -> float:
+    """Plain-numpy reference of the published objective (ltc_kernels.error_resampled), built
+    from the library's pieces: GGX lobe and NDF sampler (references), LTC model (models.ltc).
+    Slow; for tests. alpha must be >= references.ggx.ALPHA_MIN."""
+    from ..models.ltc import LTC
+    from ..references.ggx import lobe
+    from ..references.sampling import NDFSampler
+
+    v, alpha = cell_view(roughness, cos_theta)
+    u = uniforms(samples)
+    # The published sampler maps u1 to the azimuth and u2 to tan^2; NDFSampler the other way.
+    ref = NDFSampler(alpha)
+    ldirs = ref.sample(u[:, ::-1], v)
+    f_ref = lobe(v, ldirs, alpha)
+    pdf_ref = ref.pdf(ldirs, v)
+    if magnitude is None or average_dir is None:
+        w = np.where(pdf_ref > 0, f_ref / np.where(pdf_ref > 0, pdf_ref, 1.0), 0.0)
+        magnitude = float(w.mean()) if magnitude is None else magnitude
+        if average_dir is None:
+            d = (w[:, None] * ldirs).mean(0)
+            d[1] = 0.0
+            average_dir = d / np.linalg.norm(d)
+    model = LTC(average_dir, magnitude=magnitude)
+    total = 0.0
+    for dirs in (model.sample(params, u), ldirs):
+        f = lobe(v, dirs, alpha)
+        g = model.eval(params, dirs)
+        den = model.pdf(params, dirs) + ref.pdf(dirs, v)
+        ok = den > 0
+        total += float(np.sum(np.abs(f - g)[ok] ** power / den[ok]))
+    return total / len(u)

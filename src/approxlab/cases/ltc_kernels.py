@@ -381,3 +381,50 @@ def fit_cell(
     l3 = error_resampled(m, magnitude, base, bdirs, bf, bpdf, vx, vz, alpha, 3)
     l1 = error_resampled(m, magnitude, base, bdirs, bf, bpdf, vx, vz, alpha, 1)
     return x, m, magnitude, fresnel, avg, l3, l1, nfev, nit, converged
+
+
+@njit(cache=True)
+def mixture_errors(ms, mags, vx, vz, alpha, u_ref, u_sphere, base):
+    """Relative L3 errors (int |f - g_k|^3 / int f^3)^(1/3) of K LTC lobes g_k = mags[k] D_ms[k]
+    by one balance-heuristic estimator over K + 2 proposals with N points each: the reference's
+    sampler (uniforms ``u_ref``), the uniform sphere (directions ``u_sphere``) and every LTC
+    (cosine directions ``base`` through each matrix). The same points judge every lobe, so the
+    comparison between them does not depend on which one the points favour."""
+    k_count = ms.shape[0]
+    n = u_ref.shape[0]
+    invs = np.empty((k_count, 3, 3))
+    inv_dets = np.empty(k_count)
+    for k in range(k_count):
+        inv, det = _inv_det(ms[k])
+        invs[k] = inv
+        inv_dets[k] = 1.0 / abs(det)
+    err = np.zeros(k_count)
+    ref3 = 0.0
+    dens = np.empty(k_count)
+    for s in range(k_count + 2):
+        for i in range(n):
+            if s == 0:
+                lx, ly, lz = ggx_sample(vx, 0.0, vz, alpha, u_ref[i, 0], u_ref[i, 1])
+            elif s == 1:
+                lx, ly, lz = u_sphere[i, 0], u_sphere[i, 1], u_sphere[i, 2]
+            else:
+                m = ms[s - 2]
+                bx, by, bz = base[i, 0], base[i, 1], base[i, 2]
+                wx = m[0, 0] * bx + m[0, 2] * bz
+                wy = m[1, 1] * by
+                wz = m[2, 0] * bx + m[2, 2] * bz
+                ln = math.sqrt(wx * wx + wy * wy + wz * wz)
+                lx, ly, lz = wx / ln, wy / ln, wz / ln
+            fr, pr = ggx_eval(vx, 0.0, vz, lx, ly, lz, alpha)
+            q = pr + 0.25 * INV_PI
+            for k in range(k_count):
+                dens[k] = _ltc_density(invs[k], inv_dets[k], lx, ly, lz)
+                q += dens[k]
+            ref3 += fr * fr * fr / q
+            for k in range(k_count):
+                e = abs(fr - mags[k] * dens[k])
+                err[k] += e * e * e / q
+    out = np.empty(k_count)
+    for k in range(k_count):
+        out[k] = (err[k] / ref3) ** (1.0 / 3.0) if ref3 > 0.0 else 0.0
+    return out
