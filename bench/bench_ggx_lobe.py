@@ -3,7 +3,8 @@
 The baseline is what one writes first: the textbook D, Lambda and G2 with their tan^2 theta, each
 a separate array, then D G2 / (4 n.v). Both run in this process on the same 1M direction pairs;
 the figures are evaluations per second and their ratio. Also reported: the library's brute-force
-numpy path (``lobe_reference``) and the time of a 32 x 32 DFG table at 4096 samples per cell.
+numpy path (``lobe_reference``), and the time of a 32 x 32 DFG table at 4096 samples per cell by
+the fused kernel and by the numpy path.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import time
 import numpy as np
 
 from approxlab.references.ggx import alpha_from_roughness, lobe, lobe_reference
-from approxlab.references.integrals import dfg
+from approxlab.references.integrals import dfg, dfg_reference
 from approxlab.sphere import sobol_directions
 
 N = 1 << 20
@@ -59,9 +60,15 @@ def main() -> dict:
     roughness = (np.arange(32) + 0.5) / 32
     mu = (np.arange(32) + 0.5) / 32
     dfg(mu[:2], 0.5, samples=64)
-    start = time.perf_counter()
-    dfg(mu[None, :], alpha_from_roughness(roughness)[:, None], samples=4096)
-    table_s = time.perf_counter() - start
+    table = (mu[None, :], alpha_from_roughness(roughness)[:, None])
+    table_s, table_numpy_s = np.inf, np.inf
+    for _ in range(3):
+        start = time.perf_counter()
+        dfg(*table, samples=4096)
+        table_s = min(table_s, time.perf_counter() - start)
+        start = time.perf_counter()
+        dfg_reference(*table, samples=4096)
+        table_numpy_s = min(table_numpy_s, time.perf_counter() - start)
     return {
         "lobe_evals_per_s": round(fused_rate),
         "numpy_naive_evals_per_s": round(naive_rate),
@@ -70,6 +77,8 @@ def main() -> dict:
         "ratio_lobe_reference_vs_naive": round(reference_rate / naive_rate, 2),
         "max_rel_diff_lobe_vs_naive": float(f"{err:.3g}"),
         "dfg_table_32x32x4096_s": round(table_s, 3),
+        "dfg_table_numpy_path_s": round(table_numpy_s, 3),
+        "ratio_dfg_fused_vs_numpy": round(table_numpy_s / table_s, 2),
     }
 
 

@@ -8,7 +8,7 @@ from scipy.integrate import cubature
 
 from approxlab.errors import ApproxlabError
 from approxlab.references.ggx import ALPHA_MIN, alpha_from_roughness, lobe
-from approxlab.references.integrals import albedo, dfg
+from approxlab.references.integrals import albedo, dfg, dfg_reference
 from approxlab.sphere import spherical_to_cartesian, view_direction
 
 G2S = ("height-correlated", "separable")
@@ -78,6 +78,17 @@ def test_dfg_splits_albedo_and_f0_one_recovers_it() -> None:
     assert np.all(scale > 0) and np.all(bias > 0)
     # a sharp lobe at normal view has v.h ~ 1, so Fc ~ 0; at grazing view Fc ~ 1 dominates
     assert bias[-1, 0] < 1e-6 and bias[0, 0] > scale[0, 0]
+
+
+@pytest.mark.parametrize("kind", G2S)
+def test_fused_kernel_matches_numpy_path(kind: str) -> None:
+    mu = np.array([0.0, 1e-3, 0.2, 0.7, 1.0])[:, None]
+    alpha = np.array([ALPHA_MIN, 0.05, 0.4, 1.0])[None, :]
+    fused = dfg(mu, alpha, g2=kind, samples=1024, seed=5)
+    brute = dfg_reference(mu, alpha, g2=kind, samples=1024, seed=5)
+    for a, b in zip(fused, brute, strict=True):
+        # the same estimator on the same points; only the summation order differs
+        np.testing.assert_allclose(a, b, rtol=0.0, atol=1e-13)
 
 
 def test_deterministic_for_a_seed_and_broadcasting() -> None:

@@ -13,6 +13,11 @@ With Schlick's F = f0 (1 - Fc) + Fc, Fc = (1 - v.h)^5, the integral splits into
 Every cell uses the same point set (``sphere.sobol_points(samples, 2, seed=seed)``), so results are
 deterministic for a fixed seed and smooth across the (mu, alpha) domain. mu = 0 gives 0 (the lobe's
 grazing convention).
+
+Two paths compute the same estimator: a fused numba kernel (the public :func:`albedo` and
+:func:`dfg`; a 32 x 32 table at 4096 samples in well under a second) and the brute-force numpy
+composition of the library's sampler and masking functions (:func:`dfg_reference`), kept as its
+check.
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from ..errors import check_choice, check_positive_int, check_range
 from ..sphere import dot, reflect, sobol_points, view_direction
@@ -29,20 +35,27 @@ from .sampling import _sample_visible_normal
 _CHUNK_SAMPLES = 1 << 18  # cells x samples evaluated per numpy pass, to bound memory
 
 
-def _moments(
-    mu: Any, alpha: Any, samples: int, g2: str, seed: int, owner: str, fresnel: bool
-) -> tuple[np.ndarray, ...]:
-    """Per cell: mean of w = G2/G1(v) (``fresnel`` False) or of (w (1 - Fc), w Fc)."""
+def _prepare(
+    mu: Any, alpha: Any, samples: int, g2: str, seed: int, owner: str
+) -> tuple[tuple[int, ...], np.ndarray, np.ndarray, np.ndarray, str]:
     mu = np.asarray(check_range("mu", mu, 0.0, 1.0, owner=owner), dtype=np.float64)
     alpha = check_alpha(alpha, owner)
     samples = check_positive_int("samples", samples, owner=owner)
     g2 = check_choice("g2", g2, G2_KINDS, owner=owner)
     shape = np.broadcast_shapes(mu.shape, alpha.shape)
-    mu_flat = np.broadcast_to(mu, shape).ravel()
-    alpha_flat = np.broadcast_to(alpha, shape).ravel()
-    u = sobol_points(samples, 2, seed=seed)[None]  # (1, N, 2), shared by every cell
-    outputs = [np.empty(mu_flat.size) for _ in range(2 if fresnel else 1)]
-    step = max(1, _CHUNK_SAMPLES // samples)
+    mu_flat = np.ascontiguousarray(np.broadcast_to(mu, shape).ravel())
+    alpha_flat = np.ascontiguousarray(np.broadcast_to(alpha, shape).ravel())
+    return shape, mu_flat, alpha_flat, sobol_points(samples, 2, seed=seed), g2
+
+
+def dfg_reference(
+    mu: Any, alpha: Any, *, samples: int = 4096, g2: str = "height-correlated", seed: int = 0
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`dfg` by the brute-force numpy path (the library's VNDF sampler, G1 and G2)."""
+    shape, mu_flat, alpha_flat, u, g2 = _prepare(mu, alpha, samples, g2, seed, "dfg_reference")
+    u = u[None]  # (1, N, 2), shared by every cell
+    scale, bias = np.empty(mu_flat.size), np.empty(mu_flat.size)
+    step = max(1, _CHUNK_SAMPLES // u.shape[1])
     for s in range(0, mu_flat.size, step):
         sl = slice(s, s + step)
         v = view_direction(mu_flat[sl])[:, None, :]  # (C, 1, 3)
@@ -51,13 +64,72 @@ def _moments(
         h = _sample_visible_normal(v, a, u)  # (C, N, 3)
         l = reflect(v, h)
         weight = _div(_g2(v, l, a2, g2), _g1(v, a2), (l[..., 2] > 0) & (v[..., 2] > 0))
-        if fresnel:
-            fc = (1.0 - np.clip(dot(v, h), 0.0, 1.0)) ** 5
-            outputs[0][sl] = np.mean(weight * (1.0 - fc), axis=-1)
-            outputs[1][sl] = np.mean(weight * fc, axis=-1)
+        fc = (1.0 - np.clip(dot(v, h), 0.0, 1.0)) ** 5
+        scale[sl] = np.mean(weight * (1.0 - fc), axis=-1)
+        bias[sl] = np.mean(weight * fc, axis=-1)
+    return scale.reshape(shape), bias.reshape(shape)
+
+
+@njit(cache=True)
+def _dfg_kernel(mu, alpha, u, separable, scale, bias):  # pragma: no cover - compiled
+    """Fused estimator per cell: the VNDF sampling of sampling.py and the weights of ggx.py."""
+    n = u.shape[0]
+    for c in range(mu.shape[0]):
+        vz = mu[c]
+        scale[c] = 0.0
+        bias[c] = 0.0
+        if vz <= 0.0:
+            continue
+        vx = np.sqrt(max(0.0, 1.0 - vz * vz))  # v = (vx, 0, vz)
+        a = alpha[c]
+        a2 = a * a
+        qv = np.sqrt(vz * vz + a2 * vx * vx)
+        inv = 1.0 / np.sqrt(a2 * vx * vx + vz * vz)
+        sx, sz = a * vx * inv, vz * inv  # stretched view (s_y = 0)
+        if sx > 0.0:
+            t1x, t1y = 0.0, 1.0
         else:
-            outputs[0][sl] = np.mean(weight, axis=-1)
-    return tuple(out.reshape(shape) for out in outputs)
+            t1x, t1y = 1.0, 0.0
+        t2x, t2y, t2z = -sz * t1y, sz * t1x, sx * t1y
+        s = 0.5 * (1.0 + sz)
+        acc_scale = 0.0
+        acc_bias = 0.0
+        for i in range(n):
+            r = np.sqrt(u[i, 0])
+            phi = 2.0 * np.pi * u[i, 1]
+            p1, p2 = r * np.cos(phi), r * np.sin(phi)
+            p2 = (1.0 - s) * np.sqrt(max(0.0, 1.0 - p1 * p1)) + s * p2
+            p3 = np.sqrt(max(0.0, 1.0 - p1 * p1 - p2 * p2))
+            hx = a * (p1 * t1x + p2 * t2x + p3 * sx)
+            hy = a * (p1 * t1y + p2 * t2y)
+            hz = max(0.0, p2 * t2z + p3 * sz)
+            hn = np.sqrt(hx * hx + hy * hy + hz * hz)
+            if hn <= 0.0:
+                continue
+            hx, hy, hz = hx / hn, hy / hn, hz / hn
+            vh = vx * hx + vz * hz
+            lx, ly, lz = 2.0 * vh * hx - vx, 2.0 * vh * hy, 2.0 * vh * hz - vz
+            if lz <= 0.0:
+                continue
+            ql = np.sqrt(lz * lz + a2 * (lx * lx + ly * ly))
+            if separable:
+                w = 2.0 * lz / (lz + ql)  # G1(l)
+            else:
+                w = lz * (vz + qv) / (qv * lz + ql * vz)  # G2 / G1(v)
+            fc = (1.0 - min(max(vh, 0.0), 1.0)) ** 5
+            acc_scale += w * (1.0 - fc)
+            acc_bias += w * fc
+        scale[c] = acc_scale / n
+        bias[c] = acc_bias / n
+
+
+def _dfg_fused(
+    mu: Any, alpha: Any, samples: int, g2: str, seed: int, owner: str
+) -> tuple[np.ndarray, np.ndarray]:
+    shape, mu_flat, alpha_flat, u, g2 = _prepare(mu, alpha, samples, g2, seed, owner)
+    scale, bias = np.empty(mu_flat.size), np.empty(mu_flat.size)
+    _dfg_kernel(mu_flat, alpha_flat, np.ascontiguousarray(u), g2 == "separable", scale, bias)
+    return scale.reshape(shape), bias.reshape(shape)
 
 
 def albedo(
@@ -69,7 +141,8 @@ def albedo(
     seed: int = 0,
 ) -> np.ndarray:
     """Directional albedo E(mu, alpha) = int f(v, l) dl with F = 1 (mu, alpha broadcast)."""
-    return _moments(mu, alpha, samples, g2, seed, "albedo", fresnel=False)[0]
+    scale, bias = _dfg_fused(mu, alpha, samples, g2, seed, "albedo")
+    return scale + bias
 
 
 def dfg(
@@ -81,5 +154,4 @@ def dfg(
     seed: int = 0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The split-sum pair (scale, bias): int f F_schlick(f0) dl = f0 * scale + bias."""
-    scale, bias = _moments(mu, alpha, samples, g2, seed, "dfg", fresnel=True)
-    return scale, bias
+    return _dfg_fused(mu, alpha, samples, g2, seed, "dfg")
