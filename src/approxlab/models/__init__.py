@@ -1,0 +1,34 @@
+"""Approximate model families (DESIGN.md, models/): plain functions of a parameter vector.
+
+A model knows nothing of fitting. The lobe models follow one contract (``param_names``,
+``eval``/``eval_grad``, closed-form ``integral``/``integral_squared`` and their gradients,
+``default_bounds``/``guess`` from the cell context, ``sample``/``pdf``):
+
+- :class:`SphericalGaussian` (sg.py), the SG closed forms (integral, product, inner product);
+- :class:`AnisotropicSphericalGaussian` (asg.py), Xu et al. 2013, exact integrals;
+- :class:`IndependentMultiLobe` (multilobe.py), K free SGs (the talk's idea 2);
+- :class:`CombinedMultiLobe` (combined.py), K SGs on the plane of incidence (idea 3).
+
+Other families (LTC, curve models) live in their own modules and are imported from there.
+"""
+
+from .asg import AnisotropicSphericalGaussian
+from .base import angles_from_axis, axis_from_angles, lobe_width
+from .combined import CombinedMultiLobe
+from .multilobe import IndependentMultiLobe
+from .sg import Lobes, SGMixture, SphericalGaussian, sg_inner, sg_integral, sg_product
+
+__all__ = [
+    "AnisotropicSphericalGaussian",
+    "CombinedMultiLobe",
+    "IndependentMultiLobe",
+    "Lobes",
+    "SGMixture",
+    "SphericalGaussian",
+    "angles_from_axis",
+    "axis_from_angles",
+    "lobe_width",
+    "sg_inner",
+    "sg_integral",
+    "sg_product",
+]

@@ -1,0 +1,262 @@
+"""Combined multi-lobe model (the talk's idea 3, its final model): K SG lobes on one great circle.
+
+The K lobes lie on the great circle of the plane of incidence (xz) and are given by a few smooth
+parameters, so that the fitted tables vary smoothly over the domain:
+
+- ``base``: the signed angle of the middle of the lobe row in the plane of incidence, measured
+  from the normal n, positive towards the reflection side (x < 0): axis(beta) =
+  (-sin beta, 0, cos beta), and base = theta_v puts the row's middle at the mirror direction;
+- ``spread`` (K >= 2): angular step (radians, >= 0) between neighbours; lobe k sits at
+  beta_k = base + o_k spread with the index offset o_k = k - (K - 1) / 2;
+- ``sharpness``: one SG sharpness shared by all lobes (at run time it picks the prefiltered mip);
+- amplitudes a_k = A exp(-o_k^2 / (2 width^2)), a Gaussian envelope over the lobes' index offsets
+  (``width`` in lobe-index units, K >= 3). Index units keep the envelope independent of the
+  spacing, so spread and the amplitudes are decoupled parameters; for K <= 2 the symmetric
+  envelope gives every lobe the same weight and ``width`` would be degenerate, so it is absent.
+
+Variants (two independent settings):
+
+- ``amplitude="equal-energy"``: A is not a parameter; it is solved in closed form so that the
+  model's sphere integral equals the given ``albedo`` E(mu, alpha):
+  A = E / (4 pi e(2 lambda) sum_k w_k) (every SG of sharpness lambda integrates to 4 pi e(2 lambda),
+  whatever its direction). ``amplitude="free"``: A is the parameter ``peak``.
+- ``artifact_free=True``: ``spread`` is replaced by ``spread_fraction`` in [0, 1] with
+  spread = spread_fraction * lobe_width(sharpness), lobe_width = 1 / sqrt(sharpness) (see
+  ``base.lobe_width`` for why), so that spread <= lobe width for every parameter vector in bounds.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import ApproxlabError, check_choice, check_range
+from .base import (
+    amplitude_max,
+    cell_context,
+    check_lobe_count,
+    clip_to_bounds,
+    exprel,
+    guess_sharpness,
+    lobe_width,
+    mirror_angle,
+    sharpness_bounds,
+)
+from .sg import FOUR_PI, Lobes, LobesJacobian, SGMixture
+
+AMPLITUDE_MODES = ("equal-energy", "free")
+#: Bounds on the envelope width (lobe-index units): at 0.25 neighbours get exp(-8) of the peak,
+#: at 2 K the envelope is flat to within 3 % over 8 lobes.
+WIDTH_MIN = 0.25
+#: The guessed spread, as a fraction of the lobe width (inside the artifact-free bound).
+GUESS_SPREAD_FRACTION = 0.5
+
+
+class CombinedMultiLobe(SGMixture):
+    """K in [1, 8] SG lobes along the plane of incidence, from smooth parameters (module doc)."""
+
+    name = "CombinedMultiLobe"
+
+    def __init__(
+        self,
+        lobes: int = 4,
+        *,
+        amplitude: str = "equal-energy",
+        artifact_free: bool = False,
+        albedo: float | None = None,
+    ) -> None:
+        self.count = check_lobe_count(self.name, lobes)
+        self.amplitude = check_choice("amplitude", amplitude, AMPLITUDE_MODES, owner=self.name)
+        if not isinstance(artifact_free, bool):
+            raise ApproxlabError(
+                f"The 'artifact_free' parameter of {self.name} must be True or False; "
+                f"got {artifact_free!r}."
+            )
+        self.artifact_free = artifact_free
+        if albedo is not None:
+            if self.amplitude != "equal-energy":
+                raise ApproxlabError(
+                    f"The 'albedo' parameter of {self.name} applies to amplitude='equal-energy' "
+                    f"only; got albedo={albedo!r} with amplitude={amplitude!r}."
+                )
+            albedo = float(
+                check_range("albedo", albedo, 0.0, np.inf, owner=self.name, low_open=True)
+            )
+        self.albedo = albedo
+        self.offsets = np.arange(self.count) - (self.count - 1) / 2.0
+        names = ["base"]
+        if self.count >= 2:
+            names.append("spread_fraction" if artifact_free else "spread")
+        names.append("sharpness")
+        if self.amplitude == "free":
+            names.append("peak")
+        if self.count >= 3:
+            names.append("width")
+        self.param_names = tuple(names)
+        self._index = {n: i for i, n in enumerate(names)}
+
+    def __repr__(self) -> str:
+        return (
+            f"CombinedMultiLobe(lobes={self.count}, amplitude={self.amplitude!r}, "
+            f"artifact_free={self.artifact_free}, albedo={self.albedo!r})"
+        )
+
+    def with_albedo(self, albedo: float) -> CombinedMultiLobe:
+        """The same model with the target albedo of another cell (equal-energy only)."""
+        return CombinedMultiLobe(
+            self.count, amplitude=self.amplitude, artifact_free=self.artifact_free, albedo=albedo
+        )
+
+    def _target(self) -> float:
+        if self.albedo is None:
+            raise ApproxlabError(
+                f"The 'albedo' parameter of {self.name} is required for amplitude='equal-energy'; "
+                "give it to the constructor or use with_albedo(E)."
+            )
+        return self.albedo
+
+    def _get(self, params: np.ndarray, name: str, default: float) -> float:
+        i = self._index.get(name)
+        return default if i is None else float(params[i])
+
+    def _unpack(self, p: np.ndarray) -> dict[str, float]:
+        """Validated parameter values, with spread resolved and the missing ones at their
+        implied values (spread 0 and width inf for K = 1; width inf for K = 2)."""
+        owner = self.name
+        sharpness = float(
+            check_range(
+                "sharpness", p[self._index["sharpness"]], 0.0, np.inf, owner=owner, low_open=True
+            )
+        )
+        if self.artifact_free:
+            fraction = self._get(p, "spread_fraction", 0.0)
+            check_range("spread_fraction", fraction, 0.0, 1.0, owner=owner)
+            spread = fraction * float(lobe_width(sharpness))
+        else:
+            fraction = np.nan
+            spread = self._get(p, "spread", 0.0)
+            check_range("spread", spread, 0.0, np.inf, owner=owner)
+        width = self._get(p, "width", np.inf)
+        if self.count >= 3:
+            check_range("width", width, 0.0, np.inf, owner=owner, low_open=True)
+        peak = self._get(p, "peak", np.nan)
+        if self.amplitude == "free":
+            check_range("peak", peak, 0.0, np.inf, owner=owner)
+        return {
+            "base": float(p[0]),
+            "spread": spread,
+            "fraction": fraction,
+            "sharpness": sharpness,
+            "width": width,
+            "peak": peak,
+        }
+
+    def _envelope(self, width: float) -> tuple[np.ndarray, np.ndarray]:
+        """w_k = exp(-o_k^2 / (2 width^2)) and d w_k / d width."""
+        if not np.isfinite(width):
+            return np.ones(self.count), np.zeros(self.count)
+        o2 = self.offsets**2
+        w = np.exp(-o2 / (2.0 * width * width))
+        return w, w * o2 / width**3
+
+    def amplitudes(self, params: np.ndarray) -> np.ndarray:
+        """The K lobe amplitudes a_k."""
+        return self.lobes(self._params(params)).amplitude
+
+    def spread_ratio(self, params: np.ndarray) -> float:
+        """spread / lobe_width(sharpness) = spread sqrt(sharpness); > 1 flags radial artifacts."""
+        v = self._unpack(self._params(params))
+        return v["spread"] / float(lobe_width(v["sharpness"]))
+
+    def lobes(self, params: np.ndarray) -> Lobes:
+        return self.lobes_jacobian(params, jacobian=False)[0]
+
+    def lobes_jacobian(
+        self, params: np.ndarray, *, jacobian: bool = True
+    ) -> tuple[Lobes, LobesJacobian]:
+        v = self._unpack(np.asarray(params, dtype=np.float64))
+        lam = v["sharpness"]
+        beta = v["base"] + self.offsets * v["spread"]
+        sb, cb = np.sin(beta), np.cos(beta)
+        zeros = np.zeros(self.count)
+        axes = np.column_stack([-sb, zeros, cb])
+        w, dw = self._envelope(v["width"])
+        if self.amplitude == "free":
+            scale = v["peak"]
+        else:
+            e, de = exprel(2.0 * lam)
+            scale = self._target() / (FOUR_PI * e * w.sum())
+        lobes = Lobes(axes, np.full(self.count, lam), scale * w)
+        if not jacobian:
+            return lobes, None
+        idx = self._index
+        n = len(self.param_names)
+        dbeta = np.zeros((self.count, n))  # d beta_k / d params
+        dbeta[:, idx["base"]] = 1.0
+        if self.count >= 2:
+            if self.artifact_free:
+                dbeta[:, idx["spread_fraction"]] = self.offsets * float(lobe_width(lam))
+                dbeta[:, idx["sharpness"]] = self.offsets * v["fraction"] * (-0.5) * lam**-1.5
+            else:
+                dbeta[:, idx["spread"]] = self.offsets
+        daxis = np.column_stack([-cb, zeros, -sb])  # d axis / d beta
+        dmu = daxis[:, :, None] * dbeta[:, None, :]
+        dlam = np.zeros((self.count, n))
+        dlam[:, idx["sharpness"]] = 1.0
+        damp = np.zeros((self.count, n))
+        if self.amplitude == "free":
+            damp[:, idx["peak"]] = w
+            if self.count >= 3:
+                damp[:, idx["width"]] = scale * dw
+        else:
+            # A = E / (4 pi e(2 lambda) W): dA/dlambda = -2 A e'/e, dA/dwidth = -A (dW/dwidth) / W
+            damp[:, idx["sharpness"]] = -2.0 * scale * de / e * w
+            if self.count >= 3:
+                damp[:, idx["width"]] = scale * dw - scale * dw.sum() / w.sum() * w
+        return lobes, LobesJacobian(dmu, dlam, damp)
+
+    def default_bounds(self, **context) -> list[tuple[float, float]]:
+        """base in [-pi/2, pi/2]; spread in [0, pi / (K - 1)] (the row spans at most a half
+        circle) or spread_fraction in [0, 1]; sharpness from ``alpha``; peak up to
+        AMPLITUDE_HEADROOM x ``albedo``; width in [WIDTH_MIN, 2 K]."""
+        ctx = self._context(context)
+        s_lo, s_hi = sharpness_bounds(ctx)
+        bounds = {
+            "base": (-np.pi / 2, np.pi / 2),
+            "spread": (0.0, np.pi / max(self.count - 1, 1)),
+            "spread_fraction": (0.0, 1.0),
+            "sharpness": (s_lo, s_hi),
+            "peak": (0.0, amplitude_max(ctx, s_hi)),
+            "width": (WIDTH_MIN, 2.0 * self.count),
+        }
+        return [bounds[n] for n in self.param_names]
+
+    def _context(self, context: dict):
+        """The cell context; equal-energy models own their albedo (a different one is an error)."""
+        if self.amplitude == "equal-energy":
+            given = context.pop("albedo", None)
+            target = self._target()
+            if given is not None and abs(float(given) - target) > 1e-12 * target:
+                raise ApproxlabError(
+                    f"The 'albedo' parameter of {self.name} is {target!r} for this model; "
+                    f"got albedo={given!r} in the context (use with_albedo)."
+                )
+            context = {**context, "albedo": target}
+        return cell_context(self.name, **context)
+
+    def guess(self, *, view: np.ndarray, alpha: float, **context) -> np.ndarray:
+        """Row centred on the mirror direction, sharpness from alpha, spread half a lobe width,
+        envelope width K / 2, peak so that the integral equals the albedo."""
+        ctx = self._context({"view": view, "alpha": alpha, **context})
+        lam = guess_sharpness(ctx.alpha, ctx.mu)
+        width = self.count / 2.0
+        w, _ = self._envelope(width if self.count >= 3 else np.inf)
+        values = {
+            "base": mirror_angle(ctx, self.name),
+            "spread": GUESS_SPREAD_FRACTION * float(lobe_width(lam)),
+            "spread_fraction": GUESS_SPREAD_FRACTION,
+            "sharpness": lam,
+            "peak": ctx.albedo / (FOUR_PI * float(exprel(2.0 * lam)[0]) * w.sum()),
+            "width": width,
+        }
+        x = [values[n] for n in self.param_names]
+        return clip_to_bounds(x, self.default_bounds(view=view, alpha=alpha, **context))

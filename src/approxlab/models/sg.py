@@ -1,0 +1,341 @@
+"""Spherical Gaussians: closed forms, the SG-mixture machinery, and the one-lobe model.
+
+SG(l; axis, sharpness, amplitude) = amplitude * exp(sharpness * (axis.l - 1)) on the whole sphere.
+
+Closed forms (all over the sphere, written with e(x) = (1 - exp(-x)) / x, see ``base.exprel``):
+- integral: 2 pi a (1 - exp(-2 lambda)) / lambda = 4 pi a e(2 lambda);
+- product of two SGs: an SG with axis p / |p|, sharpness r = |p| and amplitude
+  a1 a2 exp(r - lambda1 - lambda2), where p = lambda1 axis1 + lambda2 axis2;
+- inner product: the integral of that product, 4 pi a1 a2 exp(r - lambda1 - lambda2) e(2 r)
+  (= 4 pi a1 a2 exp(-lambda1 - lambda2) sinh(r) / r), so the integral of a sum of SGs squared is
+  the sum of all pairwise inner products (the Gram sum).
+The exponent r - lambda1 - lambda2 is evaluated as -lambda1 lambda2 |axis1 - axis2|^2 /
+(r + lambda1 + lambda2) (the same number, without the cancellation of |p| - lambda1 - lambda2).
+
+Sampler: the exact inverse CDF of the SG (von Mises-Fisher) distribution about its axis,
+1 - cos(theta) = -log1p(u (exp(-2 lambda) - 1)) / lambda, stable for any sharpness; a mixture
+picks its lobe with probability proportional to the lobe's integral and reuses u0 within the pick.
+The pdf of that sampler is exactly the model normalized by its integral.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from ..errors import ApproxlabError, check_range
+from ..sphere import orthonormal_basis
+from .base import (
+    amplitude_max,
+    axis_from_angles,
+    cell_context,
+    check_dirs,
+    check_params,
+    check_u,
+    clip_to_bounds,
+    exprel,
+    exprel_scalar,
+    guess_sharpness,
+    mirror_angle,
+    sharpness_bounds,
+)
+
+FOUR_PI = 4.0 * np.pi
+
+
+class Lobes(NamedTuple):
+    """K SG lobes: unit axes (K, 3), sharpness (K,), amplitude (K,)."""
+
+    axes: np.ndarray
+    sharpness: np.ndarray
+    amplitude: np.ndarray
+
+
+class LobesJacobian(NamedTuple):
+    """Derivatives of :class:`Lobes` w.r.t. the P model parameters: (K, 3, P), (K, P), (K, P)."""
+
+    axes: np.ndarray
+    sharpness: np.ndarray
+    amplitude: np.ndarray
+
+
+def sg_integral(amplitude: np.ndarray, sharpness: np.ndarray) -> np.ndarray:
+    """Sphere integral of SGs, 2 pi a (1 - exp(-2 lambda)) / lambda."""
+    return FOUR_PI * np.asarray(amplitude) * exprel(2.0 * np.asarray(sharpness))[0]
+
+
+def sg_product(
+    axis1: np.ndarray,
+    sharpness1: float,
+    amplitude1: float,
+    axis2: np.ndarray,
+    sharpness2,
+    amplitude2,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The SG equal to the product of two SGs: (axis, sharpness, amplitude), broadcasting."""
+    axis1, axis2 = np.asarray(axis1, float), np.asarray(axis2, float)
+    l1, l2 = np.asarray(sharpness1, float), np.asarray(sharpness2, float)
+    p = l1[..., None] * axis1 + l2[..., None] * axis2
+    r = np.linalg.norm(p, axis=-1)
+    gap = _log_gap(axis1, l1, axis2, l2, r)
+    axis = np.divide(
+        p, r[..., None], out=np.broadcast_to(axis1, p.shape).copy(), where=r[..., None] > 0
+    )
+    return axis, r, np.asarray(amplitude1) * np.asarray(amplitude2) * np.exp(gap)
+
+
+def _log_gap(axis1, l1, axis2, l2, r) -> np.ndarray:
+    """r - lambda1 - lambda2 = -lambda1 lambda2 |axis1 - axis2|^2 / (r + lambda1 + lambda2)."""
+    d = axis1 - axis2
+    return -l1 * l2 * np.sum(d * d, axis=-1) / (r + l1 + l2)
+
+
+def sg_inner(axis1, sharpness1, amplitude1, axis2, sharpness2, amplitude2) -> np.ndarray:
+    """Inner product (integral of the product over the sphere) of two SGs, broadcasting."""
+    _, r, amplitude = sg_product(axis1, sharpness1, amplitude1, axis2, sharpness2, amplitude2)
+    return FOUR_PI * amplitude * exprel(2.0 * r)[0]
+
+
+_SINH_TERMS = 12
+
+
+@njit(cache=True)
+def _scaled_t(r: float) -> float:
+    """exp(-r) T(r) with T(r) = (r cosh r - sinh r) / r^3 = (1 / r) d/dr (sinh r / r).
+
+    Closed form ((r - 1) + (r + 1) exp(-2 r)) / (2 r^3) for r >= 1; below, exp(-r) times the
+    series sum_m (2m + 2) r^(2m) / (2m + 3)! (the closed form cancels as r -> 0; T(0) = 1/3).
+    """
+    if r >= 1.0:
+        return ((r - 1.0) + (r + 1.0) * np.exp(-2.0 * r)) / (2.0 * r**3)
+    series, term = 0.0, 2.0 / 6.0  # m = 0: 2 / 3!
+    for m in range(_SINH_TERMS):
+        series += term
+        term *= r * r / ((2 * m + 2) * (2 * m + 5))
+    return np.exp(-r) * series
+
+
+@njit(cache=True)
+def _gram(mu, lam, amp, g_axes, g_lam, g_amp):  # pragma: no cover - compiled
+    """Kernel of :func:`sg_gram`; fills the gradients, returns the total."""
+    k_count = lam.shape[0]
+    total = 0.0
+    g_axes[:] = 0.0
+    g_lam[:] = 0.0
+    g_amp[:] = 0.0
+    p = np.empty(3)
+    for j in range(k_count):
+        for k in range(k_count):
+            diff2 = 0.0
+            for i in range(3):
+                p[i] = lam[j] * mu[j, i] + lam[k] * mu[k, i]
+                diff2 += (mu[j, i] - mu[k, i]) ** 2
+            r = np.sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2])
+            base = FOUR_PI * np.exp(-lam[j] * lam[k] * diff2 / (r + lam[j] + lam[k]))
+            inner0 = base * exprel_scalar(2.0 * r)[0]
+            inner = amp[j] * amp[k] * inner0
+            total += inner
+            g_amp[j] += 2.0 * amp[k] * inner0
+            scale = amp[j] * amp[k] * base * _scaled_t(r)  # dI/dp = scale * p
+            dot = p[0] * mu[j, 0] + p[1] * mu[j, 1] + p[2] * mu[j, 2]
+            g_lam[j] += 2.0 * (scale * dot - inner)
+            for i in range(3):
+                g_axes[j, i] += 2.0 * lam[j] * scale * p[i]
+    return total
+
+
+def sg_gram(lobes: Lobes) -> tuple[float, Lobes]:
+    """Integral over the sphere of (sum_k SG_k)^2 and its gradient w.r.t. each lobe's data.
+
+    Returns (total, Lobes(d/d axes (K, 3), d/d sharpness (K,), d/d amplitude (K,))); the axis
+    gradient is the unconstrained one (chain it through d axis / d angles). With I_jk the inner
+    products, d total / d(lobe j) = 2 sum_k d I_jk / d(first argument).
+    With p = lambda_j mu_j + lambda_k mu_k and I = 4 pi a_j a_k exp(-l_j - l_k) sinh(r) / r:
+    dI/dp = 4 pi a_j a_k exp(r - l_j - l_k) [exp(-r) T(r)] p, dI/dl_j = -I + dI/dp . mu_j,
+    dI/dmu_j = l_j dI/dp.
+    """
+    mu, lam, amp = (np.ascontiguousarray(a, dtype=np.float64) for a in lobes)
+    g_axes, g_lam, g_amp = np.empty_like(mu), np.empty_like(lam), np.empty_like(amp)
+    total = _gram(mu, lam, amp, g_axes, g_lam, g_amp)
+    return float(total), Lobes(g_axes, g_lam, g_amp)
+
+
+@njit(cache=True)
+def _sum_kernel(d, w, lam, amp, out):  # pragma: no cover - compiled
+    """out_n = sum_k amp_k exp(w_k . l_n - lam_k) with w_k = lam_k mu_k (one pass, no temps)."""
+    for n in range(d.shape[0]):
+        acc = 0.0
+        x, y, z = d[n, 0], d[n, 1], d[n, 2]
+        for k in range(lam.shape[0]):
+            acc += amp[k] * np.exp(w[k, 0] * x + w[k, 1] * y + w[k, 2] * z - lam[k])
+        out[n] = acc
+
+
+@njit(cache=True)
+def _grad_kernel(d, mu, lam, amp, dmu, dlam, damp, val, jac):  # pragma: no cover - compiled
+    """Values and Jacobian: dg/dp = sum_k [G_k da_k + a_k G_k ((c_k - 1) dl_k + l_k l.dmu_k)]."""
+    n_par = jac.shape[1]
+    for n in range(d.shape[0]):
+        x, y, z = d[n, 0], d[n, 1], d[n, 2]
+        acc = 0.0
+        for p in range(n_par):
+            jac[n, p] = 0.0
+        for k in range(lam.shape[0]):
+            c = mu[k, 0] * x + mu[k, 1] * y + mu[k, 2] * z
+            g = np.exp(lam[k] * (c - 1.0))
+            ga = g * amp[k]
+            acc += ga
+            gc = ga * (c - 1.0)
+            gl = ga * lam[k]
+            for p in range(n_par):
+                dot = dmu[k, 0, p] * x + dmu[k, 1, p] * y + dmu[k, 2, p] * z
+                jac[n, p] += g * damp[k, p] + gc * dlam[k, p] + gl * dot
+        val[n] = acc
+
+
+def sample_sg_local(sharpness: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Directions about +z distributed as exp(sharpness (z - 1)) (exact inverse CDF)."""
+    s = -np.log1p(u[..., 0] * np.expm1(-2.0 * sharpness)) / sharpness  # 1 - cos(theta)
+    s = np.clip(s, 0.0, 2.0)
+    sin_t = np.sqrt(s * (2.0 - s))
+    phi = 2.0 * np.pi * u[..., 1]
+    return np.stack([sin_t * np.cos(phi), sin_t * np.sin(phi), 1.0 - s], -1)
+
+
+class SGMixture:
+    """A model that is a sum of K SG lobes given by ``lobes(params)``.
+
+    Subclasses define ``param_names``, ``lobes``, ``lobes_jacobian``, ``default_bounds`` and
+    ``guess``; everything else (eval, closed forms, gradients, sampler, pdf) is shared here.
+    """
+
+    param_names: tuple[str, ...]
+    name = "SGMixture"
+
+    def lobes(self, params: np.ndarray) -> Lobes:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def lobes_jacobian(self, params: np.ndarray) -> tuple[Lobes, LobesJacobian]:  # pragma: no cover
+        raise NotImplementedError
+
+    def _params(self, params: np.ndarray) -> np.ndarray:
+        return check_params(self.name, self.param_names, params)
+
+    @staticmethod
+    def _check_lobes(owner: str, lobes: Lobes, names: list[str]) -> None:
+        """Sharpness > 0 and amplitude >= 0 for every lobe (names: the lobes' labels)."""
+        if np.all(lobes.sharpness > 0) and np.all(lobes.amplitude >= 0):
+            return  # params are finite already; the loop below only words the message
+        for k, label in enumerate(names):
+            check_range(
+                f"sharpness{label}", lobes.sharpness[k], 0.0, np.inf, owner=owner, low_open=True
+            )
+            check_range(f"amplitude{label}", lobes.amplitude[k], 0.0, np.inf, owner=owner)
+
+    def eval(self, params: np.ndarray, dirs: np.ndarray) -> np.ndarray:
+        """sum_k a_k exp(lambda_k (mu_k . l - 1)) at directions (..., 3) -> (...)."""
+        mu, lam, amp = self.lobes(self._params(params))
+        d, shape = check_dirs(self.name, dirs)
+        out = np.empty(d.shape[0])
+        _sum_kernel(np.ascontiguousarray(d), mu * lam[:, None], lam, amp, out)
+        return out.reshape(shape)
+
+    def eval_grad(self, params: np.ndarray, dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Values (N,) and Jacobian (N, P) at directions (N, 3)."""
+        (mu, lam, amp), (dmu, dlam, damp) = self.lobes_jacobian(self._params(params))
+        d, _ = check_dirs(self.name, dirs)
+        val, jac = np.empty(d.shape[0]), np.empty((d.shape[0], len(self.param_names)))
+        c = np.ascontiguousarray
+        _grad_kernel(c(d), c(mu), c(lam), c(amp), c(dmu), c(dlam), c(damp), val, jac)
+        return val, jac
+
+    def integral(self, params: np.ndarray) -> float:
+        """Sphere integral, sum_k 2 pi a_k (1 - exp(-2 lambda_k)) / lambda_k."""
+        _, lam, amp = self.lobes(self._params(params))
+        return float(np.sum(sg_integral(amp, lam)))
+
+    def integral_grad(self, params: np.ndarray) -> np.ndarray:
+        """Gradient of :meth:`integral` w.r.t. params, (P,)."""
+        (_, lam, amp), (_, dlam, damp) = self.lobes_jacobian(self._params(params))
+        e, de = exprel(2.0 * lam)
+        return FOUR_PI * (e @ damp + (2.0 * amp * de) @ dlam)
+
+    def integral_squared(self, params: np.ndarray) -> float:
+        """Integral of the model squared over the sphere (Gram sum of SG inner products)."""
+        return sg_gram(self.lobes(self._params(params)))[0]
+
+    def integral_squared_grad(self, params: np.ndarray) -> np.ndarray:
+        """Gradient of :meth:`integral_squared` w.r.t. params, (P,)."""
+        lobes, (dmu, dlam, damp) = self.lobes_jacobian(self._params(params))
+        _, (g_mu, g_lam, g_amp) = sg_gram(lobes)
+        return np.einsum("ki,kip->p", g_mu, dmu) + g_lam @ dlam + g_amp @ damp
+
+    def sample(self, params: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Directions (..., 3) from u (..., 2): pick a lobe by its integral, then invert its CDF."""
+        mu, lam, amp = self.lobes(self._params(params))
+        uu, shape = check_u(self.name, u)
+        weights = sg_integral(amp, lam)
+        total = weights.sum()
+        if not total > 0:
+            raise ApproxlabError(
+                f"{self.name} cannot be sampled: its integral is {total:g} (all amplitudes 0)."
+            )
+        cdf = np.cumsum(weights) / total
+        k = np.minimum(np.searchsorted(cdf, uu[:, 0], side="right"), len(lam) - 1)
+        low = np.concatenate([[0.0], cdf[:-1]])[k]
+        u0 = np.clip((uu[:, 0] - low) / np.maximum(cdf[k] - low, 1e-300), 0.0, 1.0)
+        local = sample_sg_local(lam[k], np.stack([u0, uu[:, 1]], -1))
+        t, b = orthonormal_basis(mu)
+        out = local[:, :1] * t[k] + local[:, 1:2] * b[k] + local[:, 2:3] * mu[k]
+        return out.reshape((*shape, 3))
+
+    def pdf(self, params: np.ndarray, dirs: np.ndarray) -> np.ndarray:
+        """Density of :meth:`sample` w.r.t. solid angle: the model over its integral."""
+        total = self.integral(params)
+        if not total > 0:
+            raise ApproxlabError(
+                f"{self.name} has no pdf: its integral is {total:g} (all amplitudes 0)."
+            )
+        return self.eval(params, dirs) / total
+
+
+class SphericalGaussian(SGMixture):
+    """One SG lobe. params: angle, elevation (the axis, see ``base``), sharpness, amplitude."""
+
+    name = "SphericalGaussian"
+    param_names = ("angle", "elevation", "sharpness", "amplitude")
+
+    def lobes(self, params: np.ndarray) -> Lobes:
+        angle, elevation, sharpness, amplitude = params
+        axis, _ = axis_from_angles(angle, elevation)
+        lobes = Lobes(axis[None], np.array([sharpness]), np.array([amplitude]))
+        self._check_lobes(self.name, lobes, [""])
+        return lobes
+
+    def lobes_jacobian(self, params: np.ndarray) -> tuple[Lobes, LobesJacobian]:
+        lobes = self.lobes(params)
+        _, daxis = axis_from_angles(params[0], params[1])
+        dmu = np.zeros((1, 3, 4))
+        dmu[0, :, 0], dmu[0, :, 1] = daxis[0], daxis[1]
+        dlam = np.array([[0.0, 0.0, 1.0, 0.0]])
+        damp = np.array([[0.0, 0.0, 0.0, 1.0]])
+        return lobes, LobesJacobian(dmu, dlam, damp)
+
+    def default_bounds(self, **context) -> list[tuple[float, float]]:
+        """angle in [-pi/2, pi/2], elevation in [-pi/2, pi/2], sharpness and amplitude from the
+        context (``alpha``: sharpness headroom over the guess; ``albedo``: amplitude ceiling)."""
+        ctx = cell_context(self.name, **context)
+        s_lo, s_hi = sharpness_bounds(ctx)
+        half = np.pi / 2
+        return [(-half, half), (-half, half), (s_lo, s_hi), (0.0, amplitude_max(ctx, s_hi))]
+
+    def guess(self, *, view: np.ndarray, alpha: float, **context) -> np.ndarray:
+        """The lobe at the mirror direction, sharpness from alpha (``guess_sharpness``), amplitude
+        so that the integral equals ``albedo`` (1 if not given)."""
+        ctx = cell_context(self.name, view=view, alpha=alpha, **context)
+        sharpness = guess_sharpness(ctx.alpha, ctx.mu)
+        amplitude = ctx.albedo / float(sg_integral(1.0, sharpness))
+        x = [mirror_angle(ctx, self.name), 0.0, sharpness, amplitude]
+        return clip_to_bounds(x, self.default_bounds(view=view, alpha=alpha, **context))
