@@ -5,19 +5,21 @@ The density is piecewise constant *in solid angle* over the equirect texels (the
 
     pdf(d) = Y_ij / sum_kl Y_kl Omega_k      for d in texel (i, j),
 
-with Y the texel's Rec. 709 luminance (negative values count as 0) and Omega_i the exact solid
-angle of a texel of row i, (2 pi / W) (cos(pi i / H) - cos(pi (i + 1) / H)) -- this is the
-sin-theta weighting, integrated over the row instead of taken at its centre. Sampling inverts it
-in two steps (pbrt's Distribution2D): a row i from the marginal P(i) ~ Omega_i sum_j Y_ij, then a
-column j from the conditional P(j | i) ~ Y_ij, and inside the texel a point uniform in solid angle
-(cos theta uniform between the row's edges, phi uniform between the column's). Each step reuses
-the remainder of its uniform variate, so the map from [0, 1)^2 is monotone in both coordinates and
-keeps the stratification of QMC points.
+with Omega_i the exact solid angle of a texel of row i, (2 pi / W) (cos(pi i / H) -
+cos(pi (i + 1) / H)) -- the sin-theta weighting, integrated over the row instead of taken at its
+centre -- and Y_ij the mean over the texel of the luminance that the *bilinear lookup* returns
+(negative values count as 0). Bilinear interpolation between texel centres, averaged over a
+texel, weighs the texel and its neighbours by [1/8, 3/4, 1/8] along each axis (pbrt-v4 also
+builds its distribution from the filtered image): so pdf > 0 wherever the lookup is > 0, and the
+ratio L / pdf stays bounded next to a small bright source. With raw texel luminance instead, the
+half-texel halo that bilinear filtering spreads around a sun would get pdf ~ 0 and only BSDF
+samples would find it: an unbiased but heavy-tailed estimator whose sample variance is useless.
 
-The lookup is bilinear while this pdf is per texel, so a dark texel next to a bright one has
-pdf 0 where the filtered radiance is not 0: emitter sampling alone would miss that light. The
-reference shader always combines it with BSDF sampling by MIS, whose pdf covers every direction
-the lobe reaches, which keeps the estimate unbiased.
+Sampling inverts the density in two steps (pbrt's Distribution2D): a row i from the marginal
+P(i) ~ Omega_i sum_j Y_ij, then a column j from the conditional P(j | i) ~ Y_ij, and inside the
+texel a point uniform in solid angle (cos theta uniform between the row's edges, phi uniform
+between the column's). Each step reuses the remainder of its uniform variate, so the map from
+[0, 1)^2 is monotone in both coordinates and keeps the stratification of QMC points.
 
 :class:`EnvSampler` is the vectorized numpy version (the chi-square test and the shaders' numpy
 baseline use it); the reference shader's numba kernel inlines the same inversion and is tested
@@ -43,7 +45,7 @@ class EnvSampler:
                 f"The 'env' parameter of EnvSampler must be an EnvMap; got {type(env).__name__}."
             )
         h, w = env.height, env.width
-        lum = np.maximum(env.luminance(), 0.0)
+        lum = _bilinear_texel_mean(np.maximum(env.luminance(), 0.0))
         omega = env.texel_solid_angles()  # (H,)
         row_power = lum.sum(axis=1) * omega
         total = float(row_power.sum())
@@ -90,6 +92,19 @@ class EnvSampler:
         row = np.minimum((v * self.height).astype(np.intp), self.height - 1)
         col = np.minimum((u * self.width).astype(np.intp), self.width - 1)
         return self.texel_pdf[row, col]
+
+
+def _bilinear_texel_mean(lum: np.ndarray) -> np.ndarray:
+    """Mean over each texel of the bilinear interpolant of ``lum`` (periodic in u, clamped in v).
+
+    Along one axis the interpolant over texel i runs from (L_{i-1} + L_i) / 2 at its left edge
+    through L_i at its centre to (L_i + L_{i+1}) / 2, piecewise linear: its mean is
+    L_{i-1} / 8 + 3 L_i / 4 + L_{i+1} / 8. The 2-D mean is the tensor product.
+    """
+    cols = 0.75 * lum + 0.125 * (np.roll(lum, 1, axis=1) + np.roll(lum, -1, axis=1))
+    up = np.concatenate([cols[:1], cols[:-1]])  # clamped: the row beyond a pole is the pole row
+    down = np.concatenate([cols[1:], cols[-1:]])
+    return 0.75 * cols + 0.125 * (up + down)
 
 
 def _cdf(weights: np.ndarray) -> np.ndarray:

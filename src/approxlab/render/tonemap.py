@@ -90,3 +90,25 @@ def write_png(
     with atomic_path(path) as tmp:
         mpimg.imsave(tmp, rgb8, format="png", metadata={"Description": description})
     return path
+
+
+def save_render(
+    stem: str | os.PathLike[str],
+    image: Any,
+    *,
+    operator: str = "aces",
+    exposure: float = 0.0,
+) -> tuple[Path, Path]:
+    """Write a render as ``stem.exr`` (linear float32 RGB) and ``stem.png`` (tone-mapped).
+
+    Returns the two paths. The EXR goes through the env-map module's OpenEXR writer.
+    """
+    from .envmap import _write_exr  # the project's one OpenEXR writer (float32 RGB, ZIP)
+
+    hdr = check_image("image", image, owner="save_render")
+    stem = Path(stem)
+    exr_path, png_path = stem.with_name(stem.name + ".exr"), stem.with_name(stem.name + ".png")
+    with atomic_path(exr_path) as tmp:
+        _write_exr(tmp, hdr.astype(np.float32))
+    write_png(png_path, hdr, operator=operator, exposure=exposure)
+    return exr_path, png_path
