@@ -82,6 +82,7 @@ def test_two_local_workers_give_the_identical_table(reference_table):
     xr.testing.assert_identical(run(LocalExecutor(2)), reference_table)
 
 
+@pytest.mark.slow  # a real 2-process LocalCluster: 1.5 s idle, up to ~7 s on a loaded machine
 def test_dask_local_cluster_gives_the_identical_table(reference_table):
     with DaskExecutor(n_workers=2) as executor:
         assert executor.workers == 2

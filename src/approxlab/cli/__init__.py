@@ -14,7 +14,7 @@ import typer
 
 from ..errors import ApproxlabError
 
-COMMAND_MODULES = ["acquire", "run", "runs"]
+COMMAND_MODULES = ["acquire", "run", "runs", "fit"]
 
 app = typer.Typer(
     name="approxlab",

@@ -29,6 +29,8 @@ def _duration(record: RunRecord) -> str:
 
 
 def _short(value: Any, width: int = 60) -> str:
+    if isinstance(value, float):
+        return f"{value:.6g}"
     text = value if isinstance(value, str) else json.dumps(value, sort_keys=True, default=str)
     return text if len(text) <= width else text[: width - 1] + "…"
 

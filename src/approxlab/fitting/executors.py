@@ -9,6 +9,12 @@ it: every input of a fit (coordinates, hint, seed) is fixed by the sweep, never 
 The problem is shipped to each worker once per sweep (a pool initializer locally, a broadcast
 ``scatter`` on Dask), not once per cell.
 
+Every fit runs with single-threaded BLAS (threadpoolctl), in-process runs included: cell fits
+are small, so BLAS threads only oversubscribe the cores that the workers already fill (measured:
+L-BFGS-B on a 4-parameter lobe fit, 0.69 s per cell with 2 OpenBLAS threads under load, 0.02 s
+with 1), and a BLAS reduction may split its sums differently with another thread count, which
+would break the bit-identical tables across executors.
+
 Lifecycle: ``start(problem)`` before a sweep, ``submit``/``next_completed`` during it, ``stop()``
 after it (cancels what is still pending), ``close()`` when the executor is no longer needed (an
 executor is a context manager and may serve several sweeps).
@@ -47,6 +53,13 @@ def available_cores() -> int:
         return len(os.sched_getaffinity(0))
     except AttributeError:  # not Linux
         return os.cpu_count() or 1
+
+
+def single_threaded_blas() -> Any:
+    """Limit BLAS to one thread until ``.restore_original_limits()`` or the ``with`` block ends."""
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1, user_api="blas")
 
 
 def _fit(problem: CellProblem, coords: dict[str, float], hint: Any, seed: int) -> CellResult:
@@ -110,6 +123,7 @@ def _install_problem(problem: CellProblem) -> None:
     """Pool initializer: keep the problem in the worker, and leave Ctrl-C to the parent."""
     global _WORKER_PROBLEM
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    single_threaded_blas()  # for the worker's lifetime
     _WORKER_PROBLEM = problem
 
 
@@ -141,6 +155,7 @@ class LocalExecutor(Executor):
         self._pool: cf.ProcessPoolExecutor | None = None
         self._futures: dict[cf.Future[CellResult], int] = {}
         self._queue: deque[tuple[int, dict[str, float], Any, int]] = deque()
+        self._blas_limits: Any = None
 
     def __repr__(self) -> str:
         return f"LocalExecutor(workers={self.workers})"
@@ -148,7 +163,9 @@ class LocalExecutor(Executor):
     def start(self, problem: CellProblem) -> None:
         self.stop()
         self._problem = problem
-        if self.workers > 1:
+        if self.workers == 1:
+            self._blas_limits = single_threaded_blas()  # restored by stop()
+        else:
             self._pool = cf.ProcessPoolExecutor(
                 max_workers=self.workers,
                 mp_context=multiprocessing.get_context(self.start_method),
@@ -189,6 +206,9 @@ class LocalExecutor(Executor):
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
+        if self._blas_limits is not None:
+            self._blas_limits.restore_original_limits()
+            self._blas_limits = None
         self._futures.clear()
         self._problem = None
 
@@ -197,7 +217,8 @@ class LocalExecutor(Executor):
 
 
 def _fit_dask(problem: CellProblem, coords: dict[str, float], hint: Any, seed: int) -> CellResult:
-    return _fit(problem, coords, hint, seed)
+    with single_threaded_blas():  # per task: a worker may serve other clients too
+        return _fit(problem, coords, hint, seed)
 
 
 class DaskExecutor(Executor):

@@ -1,0 +1,136 @@
+"""``approxlab fit CONFIG.toml --out DIR``: sweep a lobe fit over its domain, write DIR/table.nc.
+
+DIR also receives ``config.json`` (the validated config, defaults filled in) and ``checkpoint/``
+(one row per finished cell; ``--resume`` continues from it). The run is recorded in the run store.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated, Any
+
+import numpy as np
+import typer
+import xarray as xr
+
+from ..atomic import write_text
+from ..errors import check_positive_int
+from ..fitting.config import build_job, load_config
+from ..fitting.executors import make_executor
+from ..fitting.sweep import sweep
+from ..fitting.table import write_table
+from ..store import RunStore
+from .progress import progress_bar
+
+if TYPE_CHECKING:
+    from rich.progress import Progress
+
+TABLE_NAME = "table.nc"
+CONFIG_NAME = "config.json"
+CHECKPOINT_NAME = "checkpoint"
+
+
+def table_metrics(table: xr.Dataset) -> dict[str, Any]:
+    """The summary figures a run records (per-cell error statistics, success, evaluations)."""
+    error = table["error"].values
+    return {
+        "cells": int(error.size),
+        "error_mean": float(np.mean(error)),
+        "error_median": float(np.median(error)),
+        "error_max": float(np.max(error)),
+        "success_fraction": float(np.mean(table["success"].values)),
+        "nfev_total": int(table["nfev"].values.sum()),
+        "table_config_hash": table.attrs["config_hash"],
+    }
+
+
+class _LazyBar:
+    """A progress callback whose bar appears at the first report, i.e. once the checkpoint has
+    been accepted (so a refused checkpoint prints its one-line error and nothing else)."""
+
+    def __init__(self, total: int) -> None:
+        self.total = total
+        self.bar: Progress | None = None
+
+    def __call__(self, done: int, total: int) -> None:
+        if self.bar is None:
+            self.bar = progress_bar()
+            self.task = self.bar.add_task("fit", total=total)
+            self.bar.start()
+        self.bar.update(self.task, completed=done)
+
+    def __enter__(self) -> _LazyBar:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.bar is not None:
+            self.bar.stop()
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("fit")
+    def fit_cmd(
+        config: Annotated[Path, typer.Argument(help="The fit's TOML config.")],
+        out: Annotated[Path, typer.Option("--out", help="Output folder (table.nc, checkpoint).")],
+        workers: Annotated[
+            int | None,
+            typer.Option("--workers", help="Local processes (default: all cores); 1 = in-process."),
+        ] = None,
+        scheduler: Annotated[
+            str | None,
+            typer.Option(
+                "--scheduler",
+                help="Dask scheduler address tcp://HOST:PORT, or 'local' for a LocalCluster of "
+                "--workers processes.",
+            ),
+        ] = None,
+        resume: Annotated[
+            bool, typer.Option("--resume", help="Continue the sweep checkpointed in --out.")
+        ] = False,
+        seed: Annotated[
+            int | None, typer.Option("--seed", help="Override the config's seed.")
+        ] = None,
+        store: Annotated[
+            Path | None,
+            typer.Option("--store", help="Run store (default: $APPROXLAB_STORE or ~/.cache)."),
+        ] = None,
+    ) -> None:
+        """Fit the config's model at every cell of its domain and record the run."""
+        cfg = load_config(config)
+        if seed is not None:
+            cfg["seed"] = check_positive_int("seed", seed, minimum=0)
+        job = build_job(cfg)
+        if workers is not None:
+            check_positive_int("workers", workers)
+        runs = RunStore(store)
+        executor = make_executor(workers, scheduler)
+        with executor, runs.run("fit", cfg, seed=job.seed) as run:
+            run.metrics["executor"] = repr(executor)
+            started = time.perf_counter()
+            with _LazyBar(job.domain.size) as progress:
+                table = sweep(
+                    job.problem,
+                    job.domain,
+                    seed=job.seed,
+                    executor=executor,
+                    continuation=job.continuation,
+                    direction=job.direction,
+                    checkpoint=out / CHECKPOINT_NAME,
+                    resume=resume,
+                    progress=progress,
+                    config=job.problem_config,
+                )
+            run.metrics.update(table_metrics(table))
+            run.metrics["sweep_seconds"] = time.perf_counter() - started
+            run.artifacts["table"] = write_table(table, out / TABLE_NAME)
+            run.artifacts["config"] = write_text(
+                out / CONFIG_NAME, json.dumps(cfg, indent=2, sort_keys=True) + "\n"
+            )
+        typer.echo(f"{out / TABLE_NAME}")
+        typer.echo(
+            f"run {run.id}: {job.domain.size} cells, max error {run.metrics['error_max']:.4g}, "
+            f"recorded in {runs.path}",
+            err=True,
+        )

@@ -1,0 +1,385 @@
+"""The TOML configuration of ``approxlab fit``: schema, validation and the problem it builds.
+
+A config has a top-level ``seed`` and the sections below (defaults in brackets). Every key is
+checked: unknown keys, values of the wrong type or out of range and missing required keys raise
+:class:`ApproxlabError` naming the key (the CLI prints it on one line and exits with code 2).
+
+    seed = 0                          # [0] integer >= 0; every cell's seed derives from it
+
+    [domain.roughness]                # one sub-table per axis, in table order (>= 1 axis)
+    size = 16                         # required, integer >= 1
+    low = 0.0                         # [0.0]   high = 1.0 [1.0]
+    mapping = "linear"                # [linear] see approxlab.domain.MAPPINGS
+    sampling = "centre"               # [centre] or "node"
+
+    [reference]                       # the function to approximate: the GGX lobe, F = 1
+    kind = "ggx"                      # [ggx]
+    g2 = "height-correlated"          # [height-correlated] or "separable"
+
+    [model]
+    name = "combined"                 # required; one of MODELS: sg, multi-lobe, combined
+    lobes = 4                         # further keys: that model's constructor's keywords
+    amplitude = "free"                # (here CombinedMultiLobe's)
+
+    [objective]                       # see fitting.problem.LobeFitProblem
+    norm = "l2"                       # [l2] l1, l2, l3, relative-l2
+    samples = 32768                   # [32768] points per cell, integer in [16, 2^24]
+    defensive = 0.1                   # [0.1] share of uniform-sphere points (rest: VNDF), [0, 1)
+    closed_form = true                # [absent: automatic] closed-form int g^2 for L2 norms
+    resample_model = 0                # [0] MIS points re-drawn from the model at each x
+    albedo_constraint = false         # [false] the model's integral equals the lobe's albedo
+    solve_for = "amplitude"           # [absent] parameter eliminated by that constraint
+
+    [optimizer]
+    method = "nelder-mead"            # [lbfgsb] a registered method (fitting.optimizers)
+    options = { maxiter = 2000 }      # [{}] the method's own options (unknown ones are errors)
+    max_nfev = 20000                  # [absent: unlimited] evaluation budget per start
+
+    [starts]
+    guess = true                      # [true] the model's guess
+    scan = 0                          # [0] keep this many of a seeded scan ...
+    scan_candidates = 64              # [64] ... of this many candidates
+    continuation = "cos_theta"        # [absent] continue along this axis ...
+    direction = "descending"          # [ascending] ... in this direction
+
+:func:`load_config` returns the validated config with every default filled in: that complete
+dict is what the table and the run store record, so two configs that mean the same hash the same.
+"""
+
+from __future__ import annotations
+
+import inspect
+import os
+import tomllib
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ..domain import MAPPINGS, SAMPLINGS, Axis, Domain
+from ..errors import ApproxlabError, check_choice, check_positive_int, check_range
+from ..models.combined import CombinedMultiLobe
+from ..models.multilobe import IndependentMultiLobe
+from ..models.sg import SphericalGaussian
+from .objectives import NORMS
+from .optimizers import method_info, method_names
+from .problem import LobeFitProblem
+from .starts import StartPlan
+from .sweep import DIRECTIONS
+
+REFERENCES = ("ggx",)
+#: The models a config can name, with their constructors' keywords as the [model] settings.
+MODELS: dict[str, type] = {
+    "sg": SphericalGaussian,
+    "multi-lobe": IndependentMultiLobe,
+    "combined": CombinedMultiLobe,
+}
+#: Constructor keywords that are per-cell values, not settings.
+_MODEL_CELL_KEYWORDS = ("albedo",)
+G2_KINDS = ("height-correlated", "separable")
+SAMPLES_MAX = 1 << 24
+
+_REQUIRED = object()
+
+
+@dataclass(frozen=True)
+class Key:
+    """One key of a section: its default (``_REQUIRED`` when it must be given) and its check,
+    ``check(name, value) -> value`` (raising with the dotted ``name`` in the message)."""
+
+    default: Any
+    check: Callable[[str, Any], Any]
+
+
+def _int(minimum: int, maximum: int | None = None) -> Callable[[str, Any], Any]:
+    def check(name: str, value: Any) -> int:
+        value = check_positive_int(name, value, minimum=minimum)
+        if maximum is not None and value > maximum:
+            raise ApproxlabError(
+                f"The '{name}' parameter must be an integer in [{minimum}, {maximum}]; got {value}."
+            )
+        return value
+
+    return check
+
+
+def _number(low: float, high: float) -> Callable[[str, Any], Any]:
+    def check(name: str, value: Any) -> float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ApproxlabError(f"The '{name}' parameter must be a number; got {value!r}.")
+        return float(check_range(name, value, low, high))
+
+    return check
+
+
+def _choice(allowed: tuple[str, ...]) -> Callable[[str, Any], Any]:
+    return lambda name, value: check_choice(name, value, allowed)
+
+
+def _bool(name: str, value: Any) -> bool:
+    if not isinstance(value, bool):
+        raise ApproxlabError(f"The '{name}' parameter must be true or false; got {value!r}.")
+    return value
+
+
+def _string(name: str, value: Any) -> str:
+    if not isinstance(value, str) or not value:
+        raise ApproxlabError(f"The '{name}' parameter must be a non-empty string; got {value!r}.")
+    return value
+
+
+def _table(name: str, value: Any) -> dict[str, Any]:
+    if not isinstance(value, Mapping):
+        raise ApproxlabError(f"The '{name}' parameter must be a table; got {value!r}.")
+    return dict(value)
+
+
+def _check_section(where: str, data: Any, schema: Mapping[str, Key]) -> dict[str, Any]:
+    """Check ``data`` against ``schema``; returns it with the defaults filled in (absent keys
+    whose default is None stay absent)."""
+    data = _table(where, data)
+    unknown = [k for k in data if k not in schema]
+    if unknown:
+        allowed = ", ".join(repr(k) for k in schema)
+        raise ApproxlabError(f"Unknown key {unknown[0]!r} in [{where}]; allowed are {allowed}.")
+    out = {}
+    for key, spec in schema.items():
+        if key in data:
+            out[key] = spec.check(f"{where}.{key}", data[key])
+        elif spec.default is _REQUIRED:
+            raise ApproxlabError(f"Missing required key {key!r} in [{where}].")
+        elif spec.default is not None:
+            out[key] = spec.default
+    return out
+
+
+AXIS_SCHEMA = {
+    "size": Key(_REQUIRED, _int(1)),
+    "low": Key(0.0, _number(-1e300, 1e300)),
+    "high": Key(1.0, _number(-1e300, 1e300)),
+    "mapping": Key("linear", _choice(MAPPINGS)),
+    "sampling": Key("centre", _choice(SAMPLINGS)),
+}
+REFERENCE_SCHEMA = {
+    "kind": Key("ggx", _choice(REFERENCES)),
+    "g2": Key("height-correlated", _choice(G2_KINDS)),
+}
+OBJECTIVE_SCHEMA = {
+    "norm": Key("l2", _choice(NORMS)),
+    "samples": Key(32768, _int(16, SAMPLES_MAX)),
+    "defensive": Key(0.1, _number(0.0, 0.999)),
+    "closed_form": Key(None, _bool),
+    "resample_model": Key(0, _int(0, SAMPLES_MAX)),
+    "albedo_constraint": Key(False, _bool),
+    "solve_for": Key(None, _string),
+}
+OPTIMIZER_SCHEMA = {
+    "method": Key("lbfgsb", lambda name, value: check_choice(name, value, method_names())),
+    "options": Key({}, _table),
+    "max_nfev": Key(None, _int(1)),
+}
+
+
+def _starts_schema(axes: list[str]) -> dict[str, Key]:
+    return {
+        "guess": Key(True, _bool),
+        "scan": Key(0, _int(0)),
+        "scan_candidates": Key(64, _int(1)),
+        "continuation": Key(None, _choice(tuple(axes))),
+        "direction": Key("ascending", _choice(DIRECTIONS)),
+    }
+
+
+TOP_SCHEMA = ("seed", "domain", "reference", "model", "objective", "optimizer", "starts")
+
+#: Axes a lobe fit understands, and the range of each one's values.
+AXIS_RANGES = {"roughness": (0.0, 1.0), "cos_theta": (0.0, 1.0)}
+
+
+def _check_domain(data: Any) -> dict[str, Any]:
+    data = _table("domain", data)
+    if not data:
+        raise ApproxlabError(
+            "The [domain] section needs at least one axis, e.g. [domain.roughness]."
+        )
+    out = {}
+    for name in AXIS_RANGES:
+        if name not in data:
+            raise ApproxlabError(f"Missing required key {name!r} in [domain] (a lobe fit's axes).")
+    for name, axis in data.items():
+        if name not in AXIS_RANGES:
+            allowed = ", ".join(repr(k) for k in AXIS_RANGES)
+            raise ApproxlabError(f"Unknown key {name!r} in [domain]; allowed are {allowed}.")
+        spec = _check_section(f"domain.{name}", axis, AXIS_SCHEMA)
+        low, high = AXIS_RANGES[name]
+        check_range(f"domain.{name}.low", spec["low"], low, high)
+        check_range(f"domain.{name}.high", spec["high"], low, high)
+        if not spec["low"] < spec["high"]:
+            raise ApproxlabError(
+                f"The 'domain.{name}.low' parameter must be below 'domain.{name}.high'; "
+                f"got low={spec['low']:g}, high={spec['high']:g}."
+            )
+        Axis(name, **spec)  # the domain's own checks (e.g. node sampling needs size >= 2)
+        out[name] = spec
+    return out
+
+
+def _model_defaults(cls: type) -> dict[str, Any]:
+    """The settings of a model: its constructor's keywords (minus per-cell values) and defaults."""
+    params = inspect.signature(cls).parameters.values()
+    return {
+        p.name: p.default
+        for p in params
+        if p.name not in _MODEL_CELL_KEYWORDS and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)
+    }
+
+
+def _check_model(data: Any) -> dict[str, Any]:
+    data = _table("model", data)
+    if "name" not in data:
+        raise ApproxlabError("Missing required key 'name' in [model].")
+    name = check_choice("model.name", data["name"], tuple(MODELS))
+    defaults = _model_defaults(MODELS[name])
+    for key in data:
+        if key != "name" and key not in defaults:
+            allowed = ", ".join(repr(k) for k in ("name", *defaults))
+            raise ApproxlabError(
+                f"Unknown key {key!r} in [model] for model '{name}'; allowed are {allowed}."
+            )
+    settings = {**defaults, **{k: v for k, v in data.items() if k != "name"}}
+    make_model({"name": name, **settings})  # the model's own checks, now rather than in a worker
+    return {"name": name, **settings}
+
+
+def make_model(section: Mapping[str, Any]) -> Any:
+    """The model of a validated [model] section."""
+    settings = {k: v for k, v in section.items() if k != "name"}
+    try:
+        return MODELS[section["name"]](**settings)
+    except ApproxlabError as exc:
+        raise ApproxlabError(f"In [model]: {exc}") from None
+
+
+def _check_optimizer(data: Any) -> dict[str, Any]:
+    out = _check_section("optimizer", data, OPTIMIZER_SCHEMA)
+    allowed = method_info(out["method"]).defaults
+    for key in out["options"]:
+        if key not in allowed:
+            names = ", ".join(repr(k) for k in allowed) or "none"
+            raise ApproxlabError(
+                f"Unknown key {key!r} in [optimizer.options] for method '{out['method']}'; "
+                f"allowed are {names}."
+            )
+    return out
+
+
+def _check_starts(data: Any, axes: list[str]) -> dict[str, Any]:
+    out = _check_section("starts", data, _starts_schema(axes))
+    if out["scan"] > out["scan_candidates"]:
+        raise ApproxlabError(
+            "The 'starts.scan' parameter must be <= 'starts.scan_candidates' "
+            f"({out['scan_candidates']}); got {out['scan']}."
+        )
+    if not out["guess"] and not out["scan"]:
+        raise ApproxlabError(
+            "The [starts] section gives no cold start: set 'starts.guess' = true or 'starts.scan' "
+            ">= 1."
+        )
+    return out
+
+
+def validate_config(raw: Mapping[str, Any]) -> dict[str, Any]:
+    """The validated config with defaults filled in (see the module docstring for the schema)."""
+    raw = _table("config", raw)
+    unknown = [k for k in raw if k not in TOP_SCHEMA]
+    if unknown:
+        allowed = ", ".join(repr(k) for k in TOP_SCHEMA)
+        raise ApproxlabError(
+            f"Unknown key {unknown[0]!r} at the top level of the config; allowed are {allowed}."
+        )
+    for key in ("domain", "model"):
+        if key not in raw:
+            raise ApproxlabError(f"Missing required section [{key}] in the config.")
+    domain = _check_domain(raw["domain"])
+    return {
+        "seed": _int(0)("seed", raw.get("seed", 0)),
+        "domain": domain,
+        "reference": _check_section("reference", raw.get("reference", {}), REFERENCE_SCHEMA),
+        "model": _check_model(raw["model"]),
+        "objective": _check_section("objective", raw.get("objective", {}), OBJECTIVE_SCHEMA),
+        "optimizer": _check_optimizer(raw.get("optimizer", {})),
+        "starts": _check_starts(raw.get("starts", {}), list(domain)),
+    }
+
+
+def load_config(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """Read and validate a TOML config file."""
+    path = Path(path)
+    if not path.is_file():
+        raise ApproxlabError(f"The config file {str(path)!r} does not exist.")
+    try:
+        raw = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ApproxlabError(f"The config file {str(path)!r} is not valid TOML: {exc}.") from None
+    except UnicodeDecodeError:
+        raise ApproxlabError(f"The config file {str(path)!r} is not UTF-8 text.") from None
+    return validate_config(raw)
+
+
+def domain_of(config: Mapping[str, Any]) -> Domain:
+    """The Domain of a validated config (axes in table order)."""
+    return Domain([Axis(name, **spec) for name, spec in config["domain"].items()])
+
+
+#: The sections that describe the problem (the sweep adds the domain, seed and continuation).
+PROBLEM_SECTIONS = ("reference", "model", "objective", "optimizer", "starts")
+
+
+@dataclass(frozen=True)
+class FitJob:
+    """What a validated config asks the sweep to do."""
+
+    problem: LobeFitProblem
+    domain: Domain
+    seed: int
+    continuation: str | None
+    direction: str
+    config: dict[str, Any]
+
+    @property
+    def problem_config(self) -> dict[str, Any]:
+        return {k: self.config[k] for k in PROBLEM_SECTIONS}
+
+
+def build_job(config: Mapping[str, Any]) -> FitJob:
+    """The sweep of a config validated by :func:`validate_config`: a :class:`LobeFitProblem`
+    fitting the [model] to the GGX lobe of each (roughness, cos_theta) cell."""
+    objective, optimizer, starts = config["objective"], config["optimizer"], config["starts"]
+    problem = LobeFitProblem(
+        make_model(config["model"]),
+        samples=objective["samples"],
+        defensive=objective["defensive"],
+        norm=objective["norm"],
+        closed_form=objective.get("closed_form"),
+        resample_model=objective["resample_model"],
+        method=optimizer["method"],
+        options=optimizer["options"],
+        starts=StartPlan(
+            guess=starts["guess"],
+            scan=starts["scan"],
+            scan_candidates=starts["scan_candidates"],
+            continuation=starts.get("continuation") is not None,
+        ),
+        max_nfev=optimizer.get("max_nfev"),
+        g2=config["reference"]["g2"],
+        albedo_constraint=objective["albedo_constraint"],
+        solve_for=objective.get("solve_for"),
+    )
+    return FitJob(
+        problem=problem,
+        domain=domain_of(config),
+        seed=config["seed"],
+        continuation=starts.get("continuation"),
+        direction=starts["direction"],
+        config=dict(config),
+    )
