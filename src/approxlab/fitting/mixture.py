@@ -21,13 +21,19 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import check_positive_int
-from ..sphere import spherical_to_cartesian, to_world
+from ..sphere import to_world
 from .objectives import Objective, PointSet
 
 
 def _log_norm(kappa: np.ndarray) -> np.ndarray:
     """log C(kappa), stable for small and large kappa."""
     return np.log(kappa) - np.log(2.0 * np.pi) - np.log(-np.expm1(-2.0 * kappa))
+
+
+def _dlog_norm(kappa: np.ndarray) -> np.ndarray:
+    """d log C / d kappa = 1/kappa - 2 / (exp(2 kappa) - 1), written without overflow."""
+    e = np.exp(-2.0 * kappa)
+    return 1.0 / kappa - 2.0 * e / (-np.expm1(-2.0 * kappa))
 
 
 def mean_resultant_kappa(rbar: np.ndarray, *, iterations: int = 20) -> np.ndarray:
@@ -55,8 +61,8 @@ class VMFMixture:
 
     def unpack(self, params: np.ndarray) -> tuple[np.ndarray, ...]:
         """(weights, axes (K,3), kappas) of a flat vector."""
-        p = np.asarray(params, dtype=np.float64).reshape(self.components, 4)
-        return p[:, 0], spherical_to_cartesian(p[:, 1], p[:, 2]), p[:, 3]
+        w, axes, _, _, kappa = self.geometry(params)
+        return w, axes, kappa
 
     def pack(self, weights: np.ndarray, axes: np.ndarray, kappas: np.ndarray) -> np.ndarray:
         theta = np.arccos(np.clip(axes[:, 2], -1.0, 1.0))
@@ -73,25 +79,32 @@ class VMFMixture:
     def eval(self, params: np.ndarray, dirs: np.ndarray) -> np.ndarray:
         return np.exp(self.log_terms(params, dirs)).sum(axis=1)
 
-    def eval_grad(self, params: np.ndarray, dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Values and d/d(weight, theta, phi, kappa) per lobe, shape (N, 4K)."""
+    def geometry(self, params: np.ndarray) -> tuple[np.ndarray, ...]:
+        """(weights, axes, d axes / d theta, d axes / d phi, kappas) of a flat vector."""
         p = np.asarray(params, dtype=np.float64).reshape(self.components, 4)
         w, theta, phi, kappa = p.T
-        axes = spherical_to_cartesian(theta, phi)
-        d_theta = np.stack(
-            [np.cos(theta) * np.cos(phi), np.cos(theta) * np.sin(phi), -np.sin(theta)], -1
-        )
-        d_phi = np.stack([-np.sin(theta) * np.sin(phi), np.sin(theta) * np.cos(phi), 0 * theta], -1)
+        st, ct, sp, cp = np.sin(theta), np.cos(theta), np.sin(phi), np.cos(phi)
+        axes = np.stack([st * cp, st * sp, ct], -1)
+        d_theta = np.stack([ct * cp, ct * sp, -st], -1)
+        d_phi = np.stack([-st * sp, st * cp, 0.0 * st], -1)
+        return w, axes, d_theta, d_phi, kappa
+
+    def log_unit_and_slopes(self, params: np.ndarray, dirs: np.ndarray) -> tuple[np.ndarray, ...]:
+        """log vMF_k(l_i) and the derivatives of log(w_k vMF_k(l_i)) w.r.t. theta, phi, kappa,
+        each (N, K): kappa l.dmu/dtheta, kappa l.dmu/dphi, dlogC/dkappa + mu.l - 1."""
+        _, axes, d_theta, d_phi, kappa = self.geometry(params)
         cos = dirs @ axes.T
-        unit = np.exp(_log_norm(kappa) + kappa * (cos - 1.0))  # vMF_k(l_i)
+        log_unit = _log_norm(kappa) + kappa * (cos - 1.0)
+        slopes = (kappa * (dirs @ d_theta.T), kappa * (dirs @ d_phi.T), _dlog_norm(kappa) + cos - 1)
+        return (log_unit, *slopes)
+
+    def eval_grad(self, params: np.ndarray, dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Values and d/d(weight, theta, phi, kappa) per lobe, shape (N, 4K)."""
+        w = self.geometry(params)[0]
+        log_unit, s_theta, s_phi, s_kappa = self.log_unit_and_slopes(params, dirs)
+        unit = np.exp(log_unit)
         terms = w * unit
-        # d log C / d kappa = 1/kappa - 2 / (exp(2 kappa) - 1)
-        dlogc = 1.0 / kappa - 2.0 / np.expm1(2.0 * kappa)
-        jac = np.empty((dirs.shape[0], self.components, 4))
-        jac[..., 0] = unit
-        jac[..., 1] = terms * kappa * (dirs @ d_theta.T)
-        jac[..., 2] = terms * kappa * (dirs @ d_phi.T)
-        jac[..., 3] = terms * (dlogc + cos - 1.0)
+        jac = np.stack([unit, terms * s_theta, terms * s_phi, terms * s_kappa], axis=-1)
         return terms.sum(axis=1), jac.reshape(dirs.shape[0], -1)
 
     def integral(self, params: np.ndarray) -> float:
@@ -138,16 +151,33 @@ class MixtureLikelihood(Objective):
         self.omega = points.weights * points.f
         self.has_gradient = True
 
-    def value(self, x: np.ndarray) -> float:
-        logs = self.model.log_terms(x, self.dirs)
+    def _log_g(self, logs: np.ndarray) -> np.ndarray:
         top = logs.max(axis=1, keepdims=True)
-        log_g = (top + np.log(np.exp(logs - top).sum(axis=1, keepdims=True)))[:, 0]
+        return (top + np.log(np.exp(logs - top).sum(axis=1, keepdims=True)))[:, 0]
+
+    def value(self, x: np.ndarray) -> float:
+        log_g = self._log_g(self.model.log_terms(x, self.dirs))
         return float(-(self.omega @ log_g) + self.model.integral(x))
 
     def value_and_grad(self, x: np.ndarray) -> tuple[float, np.ndarray]:
-        g, jac = self.model.eval_grad(x, self.dirs)
-        value = self.value(x)
-        return value, -(self.omega / g) @ jac + self.model.integral_grad(x)
+        # In the log domain, so that lobes far from a direction (g underflowing) stay finite:
+        # d log g / d p_k = (vMF_k / g) * d(w_k vMF_k)/d p_k / vMF_k.
+        w = self.model.geometry(x)[0]
+        log_unit, s_theta, s_phi, s_kappa = self.model.log_unit_and_slopes(x, self.dirs)
+        with np.errstate(divide="ignore"):
+            log_g = self._log_g(np.log(w) + log_unit)
+        ratio = np.exp(log_unit - log_g[:, None])  # vMF_k / g
+        resp = w * ratio
+        grad = np.stack(
+            [
+                -(self.omega @ ratio) + 1.0,
+                -(self.omega @ (resp * s_theta)),
+                -(self.omega @ (resp * s_phi)),
+                -(self.omega @ (resp * s_kappa)),
+            ],
+            axis=1,
+        )
+        return float(-(self.omega @ log_g) + np.sum(w)), grad.ravel()
 
     def em_step(self, x: np.ndarray) -> np.ndarray:
         logs = self.model.log_terms(x, self.dirs)

@@ -172,6 +172,9 @@ class LobeObjective(Objective):
     the reference at the n new directions, and recomputes the balance weights of all points with
     the model's pdf at x -- n reference evaluations plus N + n model pdf evaluations per call, and
     no analytic gradient. The objective stays deterministic (fixed u).
+
+    ``linear=True`` declares the model linear in the free parameters (e.g. only amplitudes vary),
+    for the 'linear' method, which checks it.
     """
 
     def __init__(
@@ -182,9 +185,11 @@ class LobeObjective(Objective):
         norm: str = "l2",
         closed_form: bool | None = None,
         resample_model: int = 0,
+        linear: bool = False,
     ) -> None:
         self.model = model
         self.points = points
+        self.linear = bool(linear)
         self.norm = check_choice("norm", norm, NORMS, owner="LobeObjective")
         self.power = {"l1": 1, "l2": 2, "l3": 3, "relative-l2": 2}[norm]
         has_sq = hasattr(model, "integral_squared")

@@ -163,6 +163,7 @@ class Run:
         self.best_x: np.ndarray = pmap.full(self.z0)
         self.best_fun = math.inf
         self.start_fun = math.nan  # set by minimize after evaluating the start
+        self.start_residuals: np.ndarray | None = None  # the same, for least-squares methods
         self._best_key = (math.inf, math.inf)
         self.has_gradient = bool(objective.has_gradient)
 
@@ -341,7 +342,11 @@ def minimize(
     )
     fun_start, x_start = math.nan, run.best_x.copy()
     try:
-        fun_start = run.start_fun = run.fun(run.z0)
+        if spec.least_squares:  # keep the start's residuals: least-squares runners reuse them
+            run.start_residuals = run.residuals(run.z0)
+            fun_start = run.start_fun = float(run.start_residuals @ run.start_residuals)
+        else:
+            fun_start = run.start_fun = run.fun(run.z0)
         outcome = spec.runner(run, opts)
         status, message, nit = outcome.status, outcome.message, outcome.nit
     except _Stop as stop:

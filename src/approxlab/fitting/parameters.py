@@ -393,7 +393,8 @@ class ParameterMap:
         m = self._up
         root = np.sqrt(z[m] ** 2 + 1.0)
         v[m], d[m] = hi[m] + 1.0 - root, -z[m] / root
-        return v, d
+        # Round-off (e.g. (lo - 1) + 1 != lo) must not put a value one ulp outside its bounds.
+        return np.clip(v, self.lower, self.upper), d
 
     def internal(self, x: np.ndarray) -> np.ndarray:
         """Internal z of a full vector x (free entries clipped into their bounds first)."""

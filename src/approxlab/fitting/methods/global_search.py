@@ -57,9 +57,9 @@ register(
 
 
 def _dual_annealing(run: Run, opts: dict[str, Any]) -> Outcome:
-    # The annealing evaluates the same function, so the local search gets the gradient separately
-    # (dual_annealing passes its own bounds to it).
-    local = {"method": "L-BFGS-B", "jac": run.scipy_jac()}
+    # The annealing evaluates the same function, so the local search gets the gradient separately.
+    # scipy sets the local search's bounds only when minimizer_kwargs is empty: pass them.
+    local = {"method": "L-BFGS-B", "jac": run.scipy_jac(), "bounds": run.bounds}
     res = dual_annealing(
         run.fun,
         run.bounds,

@@ -21,8 +21,10 @@ LINEARITY_RTOL = 1e-7
 def _probe_step(z: float, lo: float, hi: float) -> float:
     """A step of order max(1, |z|) from z that stays inside [lo, hi]."""
     step = max(1.0, abs(z))
-    for target in (z + step, z - step, 0.5 * (lo + hi), hi, lo):
-        if lo <= target <= hi and target != z and np.isfinite(target):
+    with np.errstate(invalid="ignore"):  # inf - inf in the midpoint of an unbounded range
+        targets = (z + step, z - step, 0.5 * (lo + hi), hi, lo)
+    for target in targets:
+        if np.isfinite(target) and lo <= target <= hi and target != z:
             return float(target - z)
     raise ApproxlabError(f"Cannot probe a parameter fixed by its bounds [{lo:g}, {hi:g}].")
 
@@ -34,7 +36,7 @@ def _linear(run: Run, opts: dict[str, Any]) -> Outcome:
     z0 = run.z0
     lo = np.array([b[0] for b in run.bounds])
     hi = np.array([b[1] for b in run.bounds])
-    r0 = run.residuals(z0)
+    r0 = run.start_residuals
     cols = []
     for j in range(z0.size):
         e = np.zeros_like(z0)
@@ -75,7 +77,7 @@ register(
 
 def _scipy_lsq(method: str):
     def run(run: Run, opts: dict[str, Any]) -> Outcome:
-        m = run.objective.residuals(run.map.full(run.z0)).size
+        m = run.start_residuals.size
         if method == "lm" and m < run.z0.size:
             raise ApproxlabError(
                 f"The method 'lm' needs at least as many residuals as free parameters; "
@@ -90,10 +92,12 @@ def _scipy_lsq(method: str):
             jac=jac,
             method=method,
             bounds=(lo, hi) if method == "trf" else (-np.inf, np.inf),
-            callback=run.tick,
+            # MINPACK ('lm') takes no callback; there one Jacobian is one iteration.
+            callback=run.tick if method == "trf" else None,
             **opts,
         )
-        return Outcome(library_status(res.status > 0), str(res.message), run.nit)
+        nit = run.nit if method == "trf" else int(res.njev or 0)
+        return Outcome(library_status(res.status > 0), str(res.message), nit)
 
     return run
 
