@@ -173,7 +173,7 @@ class AnisotropicSphericalGaussian:
             check_range(
                 self.param_names[i], p[i], 0.0, BANDWIDTH_MAX, owner=self.name, low_open=True
             )
-        check_range("amplitude", p[5], 0.0, np.inf, owner=self.name)
+        check_range("amplitude", p[5], 0.0, np.inf, owner=self.name, high_open=True)
         return p, float(p[3]), float(p[4]), float(p[5])
 
     def _local(self, p: np.ndarray, dirs: np.ndarray) -> tuple[np.ndarray, tuple[int, ...]]:

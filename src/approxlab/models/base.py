@@ -76,7 +76,7 @@ def cell_context(
     if alpha is not None:
         alpha = float(check_range("alpha", alpha, 0.0, 1.0, owner=owner, low_open=True))
     albedo = 1.0 if albedo is None else float(albedo)
-    check_range("albedo", albedo, 0.0, np.inf, owner=owner, low_open=True)
+    check_range("albedo", albedo, 0.0, np.inf, owner=owner, low_open=True, high_open=True)
     return Context(view=view, mu=mu, alpha=alpha, albedo=albedo)
 
 

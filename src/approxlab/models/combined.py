@@ -79,7 +79,9 @@ class CombinedMultiLobe(SGMixture):
                     f"only; got albedo={albedo!r} with amplitude={amplitude!r}."
                 )
             albedo = float(
-                check_range("albedo", albedo, 0.0, np.inf, owner=self.name, low_open=True)
+                check_range(
+                    "albedo", albedo, 0.0, np.inf, owner=self.name, low_open=True, high_open=True
+                )
             )
         self.albedo = albedo
         self.offsets = np.arange(self.count) - (self.count - 1) / 2.0
@@ -124,7 +126,13 @@ class CombinedMultiLobe(SGMixture):
         owner = self.name
         sharpness = float(
             check_range(
-                "sharpness", p[self._index["sharpness"]], 0.0, np.inf, owner=owner, low_open=True
+                "sharpness",
+                p[self._index["sharpness"]],
+                0.0,
+                np.inf,
+                owner=owner,
+                low_open=True,
+                high_open=True,
             )
         )
         if self.artifact_free:
@@ -134,13 +142,13 @@ class CombinedMultiLobe(SGMixture):
         else:
             fraction = np.nan
             spread = self._get(p, "spread", 0.0)
-            check_range("spread", spread, 0.0, np.inf, owner=owner)
+            check_range("spread", spread, 0.0, np.inf, owner=owner, high_open=True)
         width = self._get(p, "width", np.inf)
         if self.count >= 3:
-            check_range("width", width, 0.0, np.inf, owner=owner, low_open=True)
+            check_range("width", width, 0.0, np.inf, owner=owner, low_open=True, high_open=True)
         peak = self._get(p, "peak", np.nan)
         if self.amplitude == "free":
-            check_range("peak", peak, 0.0, np.inf, owner=owner)
+            check_range("peak", peak, 0.0, np.inf, owner=owner, high_open=True)
         return {
             "base": float(p[0]),
             "spread": spread,

@@ -230,9 +230,17 @@ class SGMixture:
             return  # params are finite already; the loop below only words the message
         for k, label in enumerate(names):
             check_range(
-                f"sharpness{label}", lobes.sharpness[k], 0.0, np.inf, owner=owner, low_open=True
+                f"sharpness{label}",
+                lobes.sharpness[k],
+                0.0,
+                np.inf,
+                owner=owner,
+                low_open=True,
+                high_open=True,
             )
-            check_range(f"amplitude{label}", lobes.amplitude[k], 0.0, np.inf, owner=owner)
+            check_range(
+                f"amplitude{label}", lobes.amplitude[k], 0.0, np.inf, owner=owner, high_open=True
+            )
 
     def eval(self, params: np.ndarray, dirs: np.ndarray) -> np.ndarray:
         """sum_k a_k exp(lambda_k (mu_k . l - 1)) at directions (..., 3) -> (...)."""
