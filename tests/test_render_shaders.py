@@ -10,12 +10,14 @@ from approxlab.errors import ApproxlabError
 from approxlab.references.ggx import ALPHA_MIN
 from approxlab.references.integrals import albedo, dfg
 from approxlab.render.envmap import EnvMap, equirect_texel_directions
+from approxlab.render.prefilter import prefilter_ggx
 from approxlab.render.reference import (
     pixel_uniforms,
     shade_reference,
     shade_reference_numpy,
 )
 from approxlab.render.scenes import plane_scene, sphere_scene
+from approxlab.render.splitsum import dfg_table, dominant_direction, shade_split_sum
 
 #: Family-wise false-alarm rate of the per-pixel tests (Sidak-corrected over all pixels).
 FAMILY_ALPHA = 0.01
@@ -190,13 +192,18 @@ def test_mis_tames_the_sun(sun_map):
     assert np.mean(high_bsdf.image[m]) == pytest.approx(np.mean(high.image[m]), rel=0.02)
 
 
+def _smooth_map(height: int) -> EnvMap:
+    """Low-order harmonics: smooth at every scale the tests resolve."""
+    d = equirect_texel_directions(height)
+    pix = 1.0 + 0.5 * d[..., :1] * [1.0, 0.3, 0.2] + 0.4 * d[..., 1:2] ** 2 + 0.3 * d[..., 2:3]
+    return EnvMap(pix, name="smooth")
+
+
 def test_mirror_limit():
     """At alpha = ALPHA_MIN the sphere mirrors the map: L(reflect(v, n)) times E(mu, alpha)."""
-    # A smooth map (low-order harmonics): across the lobe's 1e-4 rad it is constant to 1e-8,
-    # and bilinear filtering of its 64 x 128 texels is exact to ~1e-3 of its range.
-    d = equirect_texel_directions(64)
-    pix = 1.0 + 0.5 * d[..., :1] * [1.0, 0.3, 0.2] + 0.4 * d[..., 1:2] ** 2 + 0.3 * d[..., 2:3]
-    env = EnvMap(pix)
+    # Across the lobe's 1e-4 rad the smooth map is constant to 1e-8, and bilinear filtering of
+    # its 64 x 128 texels is exact to ~1e-3 of its range.
+    env = _smooth_map(64)
     scene = sphere_scene(32, 0.0)
     assert scene.alpha == ALPHA_MIN
     m = scene.mask & (scene.theta_v_deg < 80)
@@ -235,3 +242,84 @@ def test_reference_bad_input(sun_map):
         shade_reference(scene, np.ones((8, 16, 3)))
     with pytest.raises(ApproxlabError, match="black"):
         shade_reference(scene, EnvMap.constant(0.0))
+
+
+# ---------------------------------------------------------------------------------------------
+# Split-sum shader
+# ---------------------------------------------------------------------------------------------
+
+
+def test_dfg_table_is_a_clamped_bilinear_lut():
+    table = dfg_table(8, samples=1024)
+    c = table.centres
+    scale, bias = dfg(c[:, None], np.maximum(c[None, :] ** 2, ALPHA_MIN), samples=1024)
+    # At texel centres the lookup returns the tabulated DFG itself.
+    s, b = table.lookup(c[:, None], c[None, :])
+    assert np.allclose(s, scale, atol=1e-14) and np.allclose(b, bias, atol=1e-14)
+    # Half-way between centres it is the mean of the two; beyond the outer centres it clamps.
+    s, _ = table.lookup(0.5 * (c[2] + c[3]), c[5])
+    assert s == pytest.approx(0.5 * (scale[2, 5] + scale[3, 5]), abs=1e-14)
+    s, _ = table.lookup(0.0, 1.0)
+    assert s == pytest.approx(scale[0, -1], abs=1e-14)
+    assert dfg_table(8, samples=1024) is table  # tabulated once
+
+
+@pytest.mark.parametrize("f0", [None, (1.0, 0.5, 0.04)])
+@pytest.mark.parametrize("direction", ["reflection", "dominant"])
+def test_split_sum_white_furnace(f0, direction):
+    """Under L = 1 the chain is 1 everywhere, so the image is the DFG value f0 scale + bias."""
+    chain = prefilter_ggx(EnvMap.constant(1.0, height=32))
+    scene = sphere_scene(24, 0.45, f0=f0)
+    image = shade_split_sum(scene, chain, direction=direction)
+    m = scene.mask
+    f0v = np.ones(3) if f0 is None else np.asarray(f0)
+    s, b = dfg_table().lookup(scene.mu[m], scene.roughness)
+    # The chain normalizes by its discrete kernel sum, so a constant map stays constant to
+    # float32 rounding.
+    assert np.allclose(image[m], f0v * s[:, None] + b[:, None], rtol=1e-6)
+    # Against the DFG integrals themselves: the 32 x 32 LUT's bilinear error (curvature x h^2/8)
+    # measured below 2.5e-3 over the sphere's view angles; 5e-3 leaves a margin.
+    scale, bias = dfg(scene.mu[m], scene.alpha)
+    assert np.allclose(image[m], f0v * scale[:, None] + bias[:, None], atol=5e-3)
+    assert np.all(image[~m] == 0)
+
+
+def test_dominant_direction_limits():
+    n = np.array([0.0, 0.0, 1.0])
+    r = np.array([np.sin(1.0), 0.0, np.cos(1.0)])
+    assert np.allclose(dominant_direction(n, r, 0.0), r)  # lerp factor 1
+    assert np.allclose(dominant_direction(n, r, 1.0), n)  # lerp factor 0
+    angles = [np.arccos(dominant_direction(n, r, a) @ r) for a in np.linspace(0, 1, 11)]
+    assert np.all(np.diff(angles) > 0)  # leans monotonically from r towards n
+    # Lagarde's lerp factor at alpha = 0.5: 0.5 (sqrt(0.5) + 0.5) = 0.6036.
+    expected = n + 0.5 * (np.sqrt(0.5) + 0.5) * (r - n)
+    assert np.allclose(dominant_direction(n, r, 0.5), expected / np.linalg.norm(expected))
+
+
+def test_split_sum_against_reference():
+    """On a smooth map the split sum tracks the reference; Frostbite's dominant direction
+    removes much of the error that the n = v = r assumption makes at high roughness."""
+    env = _smooth_map(32)
+    chain = prefilter_ggx(env)
+    for roughness in (0.5, np.sqrt(0.5)):  # exact levels of this chain (alpha 0.25, 0.5)
+        scene = sphere_scene(24, roughness)
+        m = scene.mask
+        ref = shade_reference(scene, env, spp=256).image[m]
+        rel = {
+            d: shade_split_sum(scene, chain, direction=d)[m] / ref - 1.0
+            for d in ("reflection", "dominant")
+        }
+        rms = {d: np.sqrt(np.mean(e**2)) for d, e in rel.items()}
+        # Measured: rms 0.059 / 0.030 (r = 0.5) and 0.093 / 0.030 (r = 0.71).
+        assert rms["dominant"] < 0.6 * rms["reflection"]
+        assert rms["dominant"] < 0.05
+        normal = (scene.theta_v_deg < 45)[m]
+        assert np.max(np.abs(rel["dominant"][normal])) < 0.06
+
+
+def test_split_sum_bad_input():
+    chain = prefilter_ggx(EnvMap.constant(1.0, height=16))
+    with pytest.raises(ApproxlabError, match="direction"):
+        shade_split_sum(sphere_scene(8, 0.5), chain, direction="half")
+    with pytest.raises(ApproxlabError, match="GGXChain"):
+        shade_split_sum(sphere_scene(8, 0.5), EnvMap.constant(1.0))
