@@ -130,10 +130,20 @@ class LobeFitProblem:
             strategies.append((UniformSphere(), n_uniform))
         return PointSet.importance(lobe, strategies, seed=seed)
 
+    def cell_model(self, albedo: float) -> Any:
+        """The model for one cell: equal-energy models carry their cell's albedo (the point
+        set's estimate of E(mu, alpha), the same estimator the objective integrates with)."""
+        if getattr(self.model, "amplitude", None) == "equal-energy" and hasattr(
+            self.model, "with_albedo"
+        ):
+            return self.model.with_albedo(albedo)
+        return self.model
+
     def objective(self, coords: Mapping[str, float], seed: int) -> LobeObjective:
+        points = self.point_set(coords, seed)
         return LobeObjective(
-            self.model,
-            self.point_set(coords, seed),
+            self.cell_model(points.f1),
+            points,
             norm=self.norm,
             closed_form=self.closed_form,
             resample_model=self.resample_model,
@@ -145,17 +155,18 @@ class LobeFitProblem:
         roughness, mu = self._cell(coords)
         objective = self.objective(coords, seed)
         albedo = objective.points.f1
+        model = objective.model
         context = {"view": view_direction(mu), "alpha": float(alpha_from_roughness(roughness))}
         if albedo > 0:
             context["albedo"] = albedo
-        guess = np.asarray(self.model.guess(**context), dtype=np.float64)
+        guess = np.asarray(model.guess(**context), dtype=np.float64)
         parameters = Parameters.from_values(
-            self.param_names, guess, self.model.default_bounds(**context)
+            self.param_names, guess, model.default_bounds(**context)
         )
         constraints = ()
         if self.albedo_constraint:
             constraints = (
-                integral_constraint(self.model, albedo, solve_for=self.solve_for, affine=True),
+                integral_constraint(model, albedo, solve_for=self.solve_for, affine=True),
             )
         starts, spent = self.starts.starts(objective, parameters, guess=guess, hint=hint, seed=seed)
         best, results = fit_from_starts(

@@ -1,0 +1,160 @@
+"""Cell problems: LobeFitProblem against the real GGX reference and lobe models, its reported
+error against an independent quadrature, constraints, determinism, pickling, a real sweep."""
+
+from __future__ import annotations
+
+import functools
+import pickle
+
+import numpy as np
+import pytest
+
+from approxlab.domain import Axis, Domain
+from approxlab.errors import ApproxlabError
+from approxlab.fitting.executors import LocalExecutor
+from approxlab.fitting.objectives import PointSet
+from approxlab.fitting.problem import CurveFitProblem, GGXLobe, LobeFitProblem
+from approxlab.fitting.starts import StartPlan
+from approxlab.fitting.sweep import sweep
+from approxlab.models.sg import SphericalGaussian
+from approxlab.provenance import canonical_json
+from approxlab.references.sampling import UniformSphere
+from tests._fitting_models import DECAY_X, SGSum, _one_blas_thread, decay, decay_jac
+
+__all__ = ["_one_blas_thread"]  # the autouse fixture
+
+CELL = {"roughness": 0.5, "cos_theta": 0.7}
+
+
+@functools.cache
+def fitted(model_key: str, method: str = "lbfgsb", seed: int = 0, **kw):
+    model = {"sg": SphericalGaussian(), "sgsum1": SGSum(1), "sgsum2": SGSum(2)}[model_key]
+    problem = LobeFitProblem(model, samples=1024, method=method, **kw)
+    return problem, problem.fit_cell(CELL, None, seed)
+
+
+def independent_relative_l2(model, x) -> float:
+    """sqrt(int (f-g)^2 / int f^2) on an independent, 16x larger point set (another seed)."""
+    lobe = GGXLobe(CELL["roughness"], CELL["cos_theta"])
+    points = PointSet.importance(lobe, [(lobe, 14336), (UniformSphere(), 2048)], seed=12345)
+    d = model.eval(x, points.dirs) - points.f
+    return float(np.sqrt((points.weights @ d**2) / points.f2))
+
+
+def test_reported_error_matches_an_independent_quadrature():
+    problem, result = fitted("sg")
+    assert result.success and result.start == "guess" and result.method == "lbfgsb"
+    # Both are MC estimates of the same integral ratio; at 1024 vs 16384 points the reported
+    # value is within a few percent (the fit also adapts to its own point set, biasing it low).
+    truth = independent_relative_l2(problem.model, result.x)
+    assert result.error == pytest.approx(truth, rel=0.05)
+    assert 0.05 < result.error < 0.5  # one SG cannot match a GGX lobe at r = 0.5
+
+
+def test_engine_agrees_with_the_independent_model_and_more_lobes_fit_better():
+    _, h4 = fitted("sg")  # approxlab.models' SphericalGaussian
+    _, own = fitted("sgsum1")  # the tests' own SG: same family, other parameterization
+    assert own.error == pytest.approx(h4.error, rel=1e-3)
+    _, two = fitted("sgsum2")
+    assert two.error < 0.8 * h4.error
+
+
+def test_closed_form_and_pure_mc_objectives_reach_the_same_fit():
+    _, closed = fitted("sg")  # closed-form L2 (the default for a model with integral_squared)
+    _, mc = fitted("sg", method="trf", closed_form=False)  # residual form, least squares
+    assert mc.error == pytest.approx(closed.error, rel=1e-2)
+
+
+def test_albedo_constraint_by_elimination_and_natively():
+    model = SphericalGaussian()
+    for method, solve_for in (("lbfgsb", "amplitude"), ("slsqp", None)):
+        problem = LobeFitProblem(
+            model, samples=1024, method=method, albedo_constraint=True, solve_for=solve_for
+        )
+        result = problem.fit_cell(CELL, None, 0)
+        albedo = problem.point_set(CELL, 0).f1
+        assert model.integral(result.x) == pytest.approx(albedo, rel=1e-8)
+        # Constrained: no better than the free fit (which has the same point set).
+        assert result.error >= fitted("sg")[1].error - 1e-12
+
+
+def test_fit_cell_is_deterministic_and_picklable():
+    problem, first = fitted("sg")
+    clone = pickle.loads(pickle.dumps(problem))
+    again = clone.fit_cell(CELL, None, 0)
+    np.testing.assert_array_equal(again.x, first.x)
+    assert again.error == first.error
+    other = clone.fit_cell(CELL, None, 1)  # another seed draws another point set
+    assert other.error != first.error
+
+
+def test_hint_adds_a_continuation_start_and_never_loses_to_the_cold_start():
+    problem, cold = fitted("sg")
+    hint = cold.x * np.array([1.0, 1.0, 0.5, 0.5])  # a poor neighbour solution
+    warm = problem.fit_cell(CELL, hint, 0)
+    assert warm.starts == ("guess", "continuation")
+    assert warm.fun <= cold.fun
+    assert warm.nfev > cold.nfev  # both starts were run
+
+
+def test_scan_starts_and_labels():
+    problem = LobeFitProblem(SGSum(1), samples=512, starts=StartPlan(scan=2, scan_candidates=16))
+    result = problem.fit_cell(CELL, None, 0)
+    assert result.starts == ("guess", "scan-1", "scan-2")
+    assert result.start in result.starts
+
+
+def test_model_resampling_scheme_fits_like_the_fixed_point_set():
+    # The LTC paper's MIS: part of the points follow the model being fitted (fixed u); no
+    # analytic gradient, so a derivative-free method.
+    _, fixed = fitted("sgsum1", method="nelder-mead", closed_form=False)
+    problem = LobeFitProblem(
+        SGSum(1), samples=768, method="nelder-mead", closed_form=False, resample_model=256
+    )
+    result = problem.fit_cell(CELL, None, 0)
+    assert result.error == pytest.approx(fixed.error, rel=5e-2)
+
+
+def test_config_is_json_and_errors_are_clear():
+    problem, _ = fitted("sg")
+    canonical_json(problem.config)
+    with pytest.raises(ApproxlabError) as err:
+        problem.fit_cell({"roughness": 0.5}, None, 0)
+    assert str(err.value) == (
+        "The 'coords' of LobeFitProblem need 'roughness' and 'cos_theta'; missing ['cos_theta']."
+    )
+    with pytest.raises(ApproxlabError, match="The 'method' parameter of minimize must be one of"):
+        LobeFitProblem(SphericalGaussian(), method="newton")
+
+
+def test_lobe_problem_in_a_real_sweep():
+    domain = Domain([Axis("roughness", 2, low=0.4, high=0.8), Axis("cos_theta", 2, low=0.5)])
+    problem = LobeFitProblem(SphericalGaussian(), samples=512)
+    table = sweep(
+        problem, domain, seed=3, executor=LocalExecutor(workers=1), continuation="cos_theta"
+    )
+    assert set(SphericalGaussian.param_names) <= set(table.data_vars)
+    assert np.all(np.isfinite(table["error"].values)) and np.all(table["success"].values)
+    # Rougher lobes are wider and less Gaussian-like near grazing; every error stays < 0.5.
+    assert float(table["error"].max()) < 0.5
+
+
+def decay_cell_data(coords, seed):
+    truth = [1.0 + coords["a"], 1.3, 0.4]
+    return DECAY_X, decay(DECAY_X, truth), None
+
+
+def decay_guess(coords):
+    return np.array([1.0, 1.0, 0.0])
+
+
+def test_curve_fit_problem():
+    problem = CurveFitProblem(
+        decay, ("b0", "b1", "b2"), decay_cell_data, decay_guess, jac=decay_jac,
+        bounds=[(0, 10), (0.01, 5), (-2, 2)],
+    )  # fmt: skip
+    problem = pickle.loads(pickle.dumps(problem))
+    result = problem.fit_cell({"a": 0.5}, None, 0)
+    np.testing.assert_allclose(result.x, [1.5, 1.3, 0.4], rtol=1e-8)
+    assert result.error < 1e-8 and result.method == "trf"
+    canonical_json(problem.config)
