@@ -45,11 +45,11 @@ def test_defaults_are_filled_so_equal_meanings_hash_equal():
         {**MINIMAL, "seed": 0, "objective": {"samples": 32768}, "reference": {"kind": "ggx"}}
     )
     assert config_hash(explicit) == config_hash(cfg)
-    combined = validate_config(with_("model", name="combined"))
+    combined = validate_config(with_("model", name="combined", amplitude="free"))
     assert combined["model"] == {
         "name": "combined",
         "lobes": 4,
-        "amplitude": "equal-energy",
+        "amplitude": "free",
         "artifact_free": False,
     }
 
@@ -120,12 +120,16 @@ def test_unknown_keys_are_errors_naming_the_key(cfg, message):
             "The [starts] section gives no cold start: set 'starts.guess' = true",
         ),
         (
-            with_("model", name="combined", lobes=9),
+            with_("model", name="combined", amplitude="free", lobes=9),
             "In [model]: The 'lobes' parameter of CombinedMultiLobe must be",
         ),
         (
             with_("model", name="ltc"),
             "The 'model.name' parameter must be one of 'sg', 'multi-lobe'",
+        ),
+        (
+            with_("model", name="combined"),
+            "The 'model.amplitude' = 'equal-energy' of model 'combined' needs a per-cell albedo",
         ),
         (with_("reference", g2="smith"), "The 'reference.g2' parameter must be one of"),
         (with_("optimizer", method="newton"), "The 'optimizer.method' parameter must be one of"),

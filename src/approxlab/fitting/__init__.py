@@ -46,3 +46,25 @@ __all__ = [
     "register",
     "scan",
 ]
+
+# Domain sweeps: executors, per-cell checkpoints and the FitTable helpers.
+from .checkpoint import Checkpoint
+from .executors import DaskExecutor, Executor, LocalExecutor, make_executor
+from .sweep import cell_seed, chains, sweep
+from .table import params_at, read_table, resample, start_labels, write_table
+
+__all__ += [
+    "Checkpoint",
+    "DaskExecutor",
+    "Executor",
+    "LocalExecutor",
+    "cell_seed",
+    "chains",
+    "make_executor",
+    "params_at",
+    "read_table",
+    "resample",
+    "start_labels",
+    "sweep",
+    "write_table",
+]

@@ -27,6 +27,7 @@ import logging
 import multiprocessing
 import os
 import signal
+import sys
 from abc import ABC, abstractmethod
 from collections import deque
 from typing import Any, Protocol
@@ -166,9 +167,19 @@ class LocalExecutor(Executor):
         if self.workers == 1:
             self._blas_limits = single_threaded_blas()  # restored by stop()
         else:
+            context = multiprocessing.get_context(self.start_method)
+            if self.start_method == "forkserver":
+                # The server imports these once and each worker forks with them loaded, instead
+                # of importing numpy, scipy, numba kernels and the models itself: the modules of
+                # approxlab and of the problem's package that this process has loaded (measured:
+                # a 2-worker pool of a lobe fit starts in 1.4 s instead of 6 s). Takes effect
+                # when the server starts, i.e. at this process' first forkserver pool.
+                packages = {__name__.split(".")[0], type(problem).__module__.split(".")[0]}
+                loaded = [m for m in list(sys.modules) if m.split(".")[0] in packages]
+                context.set_forkserver_preload(sorted(m for m in loaded if m != "__main__"))
             self._pool = cf.ProcessPoolExecutor(
                 max_workers=self.workers,
-                mp_context=multiprocessing.get_context(self.start_method),
+                mp_context=context,
                 initializer=_install_problem,
                 initargs=(problem,),
             )
