@@ -90,6 +90,10 @@ def test_dask_local_cluster_gives_the_identical_table(reference_table):
         xr.testing.assert_identical(table, reference_table)
         # the executor serves a second sweep (the problem is scattered anew)
         xr.testing.assert_identical(run(executor, continuation="b"), run(continuation="b"))
+        # a client of the same scheduler by address (what --scheduler tcp://HOST:PORT does)
+        with make_executor(scheduler=executor.address) as remote:
+            assert remote.address == executor.address and remote.workers == 2
+            xr.testing.assert_identical(run(remote), reference_table)
 
 
 def test_continuation_chains_pass_the_neighbours_solution(tmp_path):
