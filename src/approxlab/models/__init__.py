@@ -32,3 +32,7 @@ __all__ = [
     "sg_integral",
     "sg_product",
 ]
+
+from .ltc import LTC  # appended by the LTC case (H9)
+
+__all__ += ["LTC"]
