@@ -417,12 +417,13 @@ def independent_errors(
     samples: int = 4096,
     seed: int = 12345,
     domain: Domain | None = None,
-) -> np.ndarray:
-    """Relative L3 error of several LTC tables, cell by cell, by one estimator independent of
-    every fit: ``samples`` scrambled-Sobol points from each of the reference's sampler, the
-    uniform sphere and each table's LTC, combined by the balance heuristic (see
-    ltc_kernels.mixture_errors). ``tables`` holds (M (n, n, 3, 3), magnitude (n, n)) pairs.
-    Returns (len(tables), n, n)."""
+) -> dict[str, np.ndarray]:
+    """L3 errors of several LTC tables, cell by cell, by one estimator independent of every fit:
+    ``samples`` scrambled-Sobol points from each of the reference's sampler, the uniform sphere
+    and each table's LTC, combined by the balance heuristic (ltc_kernels.mixture_errors).
+    ``tables`` holds (M (n, n, 3, 3), magnitude (n, n)) pairs. Returns arrays of shape
+    (len(tables), n, n): ``l3`` (int |f - g|^3), ``relative`` ((l3 / int f^3)^(1/3)) and
+    ``se_diff`` (standard error of l3[k] - l3[0], for "no worse" tests)."""
     from ..sphere import sobol_points, uniform_sphere
 
     samples = check_positive_int("samples", samples, owner="independent_errors")
@@ -433,15 +434,25 @@ def independent_errors(
     u_ref = np.ascontiguousarray(sobol_points(samples, 2, seed=seed))
     u_sph = np.ascontiguousarray(uniform_sphere(sobol_points(samples, 2, seed=seed + 1)))
     base = cosine_directions(sobol_points(samples, 2, seed=seed + 2))
-    out = np.empty((len(tables), *shape))
+    l3 = np.empty((len(tables), *shape))
+    ref3 = np.empty(shape)
+    se = np.empty_like(l3)
     for index, coords in domain.cells():
         v, alpha = cell_view(coords["roughness"], coords["cos_theta"])
         ms = np.ascontiguousarray(np.stack([np.asarray(m)[index] for m, _ in tables]))
         mags = np.array([float(np.asarray(g)[index]) for _, g in tables])
-        out[(slice(None), *index)] = K.mixture_errors(
-            ms, mags, v[0], v[2], alpha, u_ref, u_sph, base
-        )
-    return out
+        e, r, s = K.mixture_errors(ms, mags, v[0], v[2], alpha, u_ref, u_sph, base)
+        l3[(slice(None), *index)] = e
+        se[(slice(None), *index)] = s
+        ref3[index] = r
+    relative = np.cbrt(l3 / np.where(ref3 > 0, ref3, 1.0))
+    return {"l3": l3, "relative": relative, "se_diff": se}
+
+
+def no_worse(errors: Mapping[str, np.ndarray], k: int, *, sigmas: float = 2.0) -> np.ndarray:
+    """Cells where table ``k`` is no worse than table 0: l3[k] - l3[0] <= sigmas * se_diff[k]
+    (a difference inside the independent estimator's noise is a tie)."""
+    return errors["l3"][k] - errors["l3"][0] <= sigmas * errors["se_diff"][k]
 
 
 def mis_error_numpy(

@@ -385,11 +385,15 @@ def fit_cell(
 
 @njit(cache=True)
 def mixture_errors(ms, mags, vx, vz, alpha, u_ref, u_sphere, base):
-    """Relative L3 errors (int |f - g_k|^3 / int f^3)^(1/3) of K LTC lobes g_k = mags[k] D_ms[k]
-    by one balance-heuristic estimator over K + 2 proposals with N points each: the reference's
+    """One balance-heuristic estimator over K + 2 proposals with N points each -- the reference's
     sampler (uniforms ``u_ref``), the uniform sphere (directions ``u_sphere``) and every LTC
-    (cosine directions ``base`` through each matrix). The same points judge every lobe, so the
-    comparison between them does not depend on which one the points favour."""
+    (cosine directions ``base`` through each matrix) -- of int |f - g_k|^3 for K LTC lobes
+    g_k = mags[k] D_ms[k], and of int f^3. The same points judge every lobe, so the comparison
+    between them does not depend on which one the points favour.
+
+    Returns (l3 (K,), ref3, se_diff (K,)): se_diff[k] is the standard error of the estimate of
+    l3[k] - l3[0] (pooled over all (K + 2) N terms; with the deterministic per-proposal
+    allocation this slightly overstates it)."""
     k_count = ms.shape[0]
     n = u_ref.shape[0]
     invs = np.empty((k_count, 3, 3))
@@ -399,8 +403,12 @@ def mixture_errors(ms, mags, vx, vz, alpha, u_ref, u_sphere, base):
         invs[k] = inv
         inv_dets[k] = 1.0 / abs(det)
     err = np.zeros(k_count)
+    dsum = np.zeros(k_count)
+    dsq = np.zeros(k_count)
+    terms = np.empty(k_count)
     ref3 = 0.0
     dens = np.empty(k_count)
+    total = (k_count + 2) * n
     for s in range(k_count + 2):
         for i in range(n):
             if s == 0:
@@ -423,8 +431,16 @@ def mixture_errors(ms, mags, vx, vz, alpha, u_ref, u_sphere, base):
             ref3 += fr * fr * fr / q
             for k in range(k_count):
                 e = abs(fr - mags[k] * dens[k])
-                err[k] += e * e * e / q
-    out = np.empty(k_count)
+                terms[k] = e * e * e / q
+                err[k] += terms[k]
+            for k in range(k_count):
+                d = terms[k] - terms[0]
+                dsum[k] += d
+                dsq[k] += d * d
+    se = np.empty(k_count)
     for k in range(k_count):
-        out[k] = (err[k] / ref3) ** (1.0 / 3.0) if ref3 > 0.0 else 0.0
-    return out
+        # The estimate is (K + 2) * mean(terms) / ... per proposal count n: sum / n.
+        mean = dsum[k] / total
+        var = max(dsq[k] / total - mean * mean, 0.0)
+        se[k] = math.sqrt(var / total) * total / n
+    return err / n, ref3 / n, se

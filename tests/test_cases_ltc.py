@@ -1,0 +1,190 @@
+"""The ltc case: kernels against the numpy reference path, the published table, validation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from approxlab.cases import ltc as C
+from approxlab.cases import ltc_kernels as K
+from approxlab.errors import ApproxlabError
+from approxlab.models.ltc import LTC
+from approxlab.references.ggx import lobe
+from approxlab.references.sampling import NDFSampler
+from approxlab.sphere import sobol_directions
+
+
+@pytest.fixture(scope="module")
+def published():
+    return C.load_published()
+
+
+def params_from_matrix(m: np.ndarray, z: np.ndarray) -> np.ndarray:
+    # M = [X Y Z] A: column 0 = m11 X, column 1 = m22 Y, column 2 = m13 X + Z.
+    x = np.array([z[2], 0.0, -z[0]])
+    return np.array([m[:, 0] @ x, m[1, 1], m[:, 2] @ x])
+
+
+def cell_terms(a: int, t: int, n: int = 64):
+    coords = dict(
+        zip(("roughness", "cos_theta"), (a / (n - 1), 1 - (t / (n - 1)) ** 2), strict=True)
+    )
+    v, alpha = C.cell_view(**coords)
+    d, f, p = K.brdf_samples(v[0], v[2], alpha, C.uniforms(32))
+    return coords, v, alpha, K.average_terms(v[0], v[2], d, f, p)
+
+
+@pytest.mark.parametrize("alpha", [0.01, 0.3, 1.0])
+def test_kernel_lobe_and_sampler_match_the_reference(alpha):
+    # The fused kernel re-implements the published GGX (brdf_ggx.h); H1's references are an
+    # independent implementation of the same formulas: agreement to rounding.
+    dirs = sobol_directions(2048, seed=2)
+    u = np.random.default_rng(1).random((256, 2))
+    for mu in (1.0, 0.6, 0.05):
+        v = np.array([np.sqrt(1 - mu * mu), 0.0, mu])
+        got = np.array([K.ggx_eval(*v, *d, alpha) for d in dirs])
+        np.testing.assert_allclose(got[:, 0], lobe(v, dirs, alpha), rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(got[:, 1], NDFSampler(alpha).pdf(dirs, v), rtol=1e-10)
+        # u1 -> azimuth, u2 -> tan^2 in the published map; NDFSampler takes them the other way.
+        samples = np.array([K.ggx_sample(*v, alpha, a, b) for a, b in u])
+        np.testing.assert_allclose(samples, NDFSampler(alpha).sample(u[:, ::-1], v), atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("a", "t", "params"),
+    [(63, 20, (1.1, 1.0, 0.05)), (30, 45, (0.3, 0.25, -0.1)), (8, 60, (0.02, 0.015, 0.001))],
+)
+def test_numba_objective_matches_the_numpy_reference(a, t, params):
+    coords, v, alpha, (mag, _fres, avg) = cell_terms(a, t)
+    m = K.ltc_matrix(*params, avg[0], avg[2])
+    u = C.uniforms(32)
+    base = C.cosine_directions(u)
+    d, f, p = K.brdf_samples(v[0], v[2], alpha, u)
+    fast = K.error_resampled(m, mag, base, d, f, p, v[0], v[2], alpha, 3)
+    slow = C.mis_error_numpy(np.array(params), **coords, average_dir=avg, magnitude=mag)
+    # Same estimator, two code paths (numba fused loop vs library numpy); float64 sums of
+    # 2048 terms: 1e-9 relative.
+    assert fast == pytest.approx(slow, rel=1e-9)
+    # A fixed point set drawn at m reproduces the re-sampled estimator exactly at m.
+    fd, ff, fw = K.fixed_point_set(m, mag, base, d, f, p, v[0], v[2], alpha)
+    assert K.error_fixed(m, mag, fd, ff, fw, 3) == pytest.approx(fast, rel=1e-12)
+
+
+def test_magnitude_matches_the_published_table(published):
+    mag = np.array([[cell_terms(a, t)[3][0] for t in range(64)] for a in range(64)])
+    diff = np.abs(mag - published["magnitude"].values)
+    # The published values are float32 sums printed with 6 digits; at the grazing row
+    # (theta = 1.57) with r <= 3/63 float32 cancellation in the sampler moves them by up to
+    # 1.9e-4 (a float32 replay of brdf_ggx.h reproduces the published digits there, see
+    # docs/ltc.md); everywhere else the float64 estimator agrees to 1e-4.
+    grazing = np.zeros_like(diff, bool)
+    grazing[:4, 63] = True
+    assert diff[~grazing].max() < 1e-4
+    assert diff[grazing].max() < 2e-4
+
+
+def test_published_chain_reproduces_the_published_row(published):
+    # The first chain of the published traversal: roughness 1, theta from 0 up, each cell
+    # started from the previous one. Measured agreement of the normalized inverse entries:
+    # median 1e-4 over the full table; 3e-3 bounds this row's float32-vs-float64 drift.
+    problem = C.LTCCellProblem()
+    mus = C.ltc_domain()["cos_theta"].values
+    hint = None
+    rows = []
+    for t in range(12):
+        result = problem.fit_cell({"roughness": 1.0, "cos_theta": float(mus[t])}, hint, 0)
+        hint = result.x
+        rows.append(result.x)
+    table = {k: np.array([r[i] for r in rows]) for i, k in enumerate(C.CELL_OUTPUTS)}
+    cmp = C.compare_matrices(C.matrices_of(table), published["M"].values[63, :12])
+    assert cmp["max"] < 3e-3
+
+
+@pytest.mark.parametrize(("a", "t"), [(40, 30), (20, 50), (10, 20), (5, 62)])
+def test_cells_started_from_published_neighbours_land_on_the_published_cell(published, a, t):
+    coords = cell_terms(a, t)[0]
+    _c, _v0, _a0, (_m0, _f0, avg0) = cell_terms(a, t - 1)
+    hint = params_from_matrix(published["M"].values[a, t - 1], avg0)
+    result = C.LTCCellProblem().fit_cell(coords, hint, 0)
+    table = {k: np.array(result.x[i]) for i, k in enumerate(C.CELL_OUTPUTS)}
+    cmp = C.compare_matrices(C.matrices_of(table)[None], published["M"].values[a, t][None])
+    # 95% of the full table agrees to 1.3e-3; single interior cells to 1e-2.
+    assert cmp["max"] < 1e-2
+    assert result.nfev > 10 and 0.0 < result.error < 1.0
+
+
+def test_fit_table_runs_the_published_traversal_on_the_sweep():
+    table = C.fit_table(size=5, workers=1)
+    assert table["M"].shape == (5, 5, 3, 3)
+    assert np.all(np.isfinite(table["M"].values))
+    # theta = 0 cells are isotropic in the identity frame.
+    np.testing.assert_allclose(table["m11"].values[:, 0], table["m22"].values[:, 0])
+    assert np.all(table["m13"].values[:, 0] == 0.0)
+    legend = table["start"].attrs["legend"]
+    assert "continuation" in legend and "row-start" in legend
+    assert table.attrs["wall_seconds"] > 0
+
+
+@pytest.mark.slow
+def test_approxlab_choices_beat_the_published_procedure_on_a_coarse_grid():
+    published_fit = C.fit_table(C.PUBLISHED, size=8, workers=1)
+    ours = C.fit_table(C.VARIANTS["approxlab"], size=8, workers=1)
+    errors = C.independent_errors(
+        [(published_fit["M"].values, published_fit["magnitude"].values),
+         (ours["M"].values, ours["magnitude"].values)],
+        samples=2048,
+    )  # fmt: skip
+    assert errors[1].mean() < errors[0].mean()
+    # "No worse" up to the independent estimator's resolution (0.5% relative: two fits at the
+    # same optimum differ by less than that in its noise).
+    assert np.mean(errors[1] <= errors[0] * 1.005) >= 0.95
+
+
+def hits_quad(quad: np.ndarray, d: np.ndarray) -> np.ndarray:
+    p0, e1, e3 = quad[0], quad[1] - quad[0], quad[3] - quad[0]
+    normal = np.cross(e1, e3)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.dot(p0, normal) / (d @ normal)
+    x = d * t[:, None] - p0
+    gram = np.array([[e1 @ e1, e1 @ e3], [e1 @ e3, e3 @ e3]])
+    s = np.linalg.solve(gram, np.stack([x @ e1, x @ e3]))
+    return (t > 0) & np.all((s >= 0) & (s <= 1), axis=0)
+
+
+QUADS = [
+    np.array([[-1.0, -1.0, 2.0], [1.0, -1.0, 2.0], [1.0, 1.0, 2.0], [-1.0, 1.0, 2.0]]),
+    np.array([[0.5, -0.8, 0.3], [2.0, -0.8, 0.3], [2.0, 0.8, 1.8], [0.5, 0.8, 1.8]]),
+    np.array([[-0.5, -2.0, -0.4], [1.5, -2.0, -0.4], [1.5, 2.0, 1.0], [-0.5, 2.0, 1.0]]),
+]
+
+
+@pytest.mark.parametrize(("a", "t"), [(50, 10), (30, 40), (15, 55)])
+def test_ltc_shading_matches_monte_carlo_within_the_reported_error(published, a, t):
+    # |int_P f - int_P g| <= int |f - g| = the L1 error the fit reports (CellResult.error), for
+    # any polygon P; the MC integral of the GGX lobe adds its own 4-sigma noise.
+    avg0 = cell_terms(a, t - 1)[3][2]
+    coords, v, alpha, (mag, _fres, avg) = cell_terms(a, t)
+    hint = params_from_matrix(published["M"].values[a, t - 1], avg0)
+    result = C.LTCCellProblem().fit_cell(coords, hint, 0)
+    model = LTC(avg, magnitude=mag)
+    n = 1 << 17
+    sampler = NDFSampler(alpha)
+    dirs = sampler.sample(np.random.default_rng(5).random((n, 2)), v)
+    pdf = sampler.pdf(dirs, v)
+    w = np.where(pdf > 0, lobe(v, dirs, alpha) / np.where(pdf > 0, pdf, 1), 0)
+    for quad in QUADS:
+        contrib = w * hits_quad(quad, dirs)
+        mc, sigma = contrib.mean(), contrib.std() / np.sqrt(n)
+        value = model.polygon_integral(result.x[:3], quad)
+        assert abs(value - mc) <= result.error + 4 * sigma
+
+
+def test_settings_and_domain_validation():
+    with pytest.raises(ApproxlabError, match="'samples' parameter of LTCSettings"):
+        C.LTCSettings(samples=1)
+    with pytest.raises(ApproxlabError, match="'rounds'"):
+        C.LTCSettings(rounds=2)
+    with pytest.raises(ApproxlabError, match="Unknown key"):
+        C.LTCSettings.from_dict({"sample": 32})
+    with pytest.raises(ApproxlabError, match="axes"):
+        C.fit_table(domain=C.Domain([C.Axis("roughness", 4)]))
