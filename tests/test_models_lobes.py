@@ -153,7 +153,7 @@ def test_eval_vectorizes_over_leading_axes(model):
 def test_guess_lies_inside_bounds_and_matches_albedo(model):
     albedo = getattr(model, "albedo", None) or 0.9
     for mu in (0.05, 0.5, 1.0):
-        for alpha in (0.02, 0.3, 1.0):
+        for alpha in (1e-4, 0.02, 0.3, 1.0):  # 1e-4 = GGX ALPHA_MIN
             view = view_direction(mu)
             x = model.guess(view=view, alpha=alpha, albedo=albedo)
             bounds = np.array(model.default_bounds(view=view, alpha=alpha, albedo=albedo))

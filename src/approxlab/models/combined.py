@@ -180,7 +180,8 @@ class CombinedMultiLobe(SGMixture):
 
     def lobes_jacobian(
         self, params: np.ndarray, *, jacobian: bool = True
-    ) -> tuple[Lobes, LobesJacobian]:
+    ) -> tuple[Lobes, LobesJacobian | None]:
+        """The lobes and, unless ``jacobian`` is False, their derivatives w.r.t. params."""
         v = self._unpack(np.asarray(params, dtype=np.float64))
         lam = v["sharpness"]
         beta = v["base"] + self.offsets * v["spread"]
