@@ -125,7 +125,7 @@ def test_unknown_keys_are_errors_naming_the_key(cfg, message):
         ),
         (
             with_("model", name="ltc"),
-            "The 'model.name' parameter must be one of 'sg', 'multi-lobe'",
+            "The 'model.name' parameter must be one of 'sg', 'asg', 'multi-lobe'",
         ),
         (
             with_("model", name="combined"),

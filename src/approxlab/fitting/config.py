@@ -17,7 +17,7 @@ checked: unknown keys, values of the wrong type or out of range and missing requ
     g2 = "height-correlated"          # [height-correlated] or "separable"
 
     [model]
-    name = "combined"                 # required; one of MODELS: sg, multi-lobe, combined
+    name = "combined"                 # required; one of MODELS: sg, asg, multi-lobe, combined
     lobes = 4                         # further keys: that model's constructor's keywords
     amplitude = "free"                # (here CombinedMultiLobe's)
 
@@ -58,9 +58,12 @@ from typing import Any
 
 from ..domain import MAPPINGS, SAMPLINGS, Axis, Domain
 from ..errors import ApproxlabError, check_choice, check_positive_int, check_range
-from ..models.combined import CombinedMultiLobe
-from ..models.multilobe import IndependentMultiLobe
-from ..models.sg import SphericalGaussian
+from ..models import (
+    AnisotropicSphericalGaussian,
+    CombinedMultiLobe,
+    IndependentMultiLobe,
+    SphericalGaussian,
+)
 from .objectives import NORMS
 from .optimizers import method_info, method_names
 from .problem import LobeFitProblem
@@ -71,6 +74,7 @@ REFERENCES = ("ggx",)
 #: The models a config can name, with their constructors' keywords as the [model] settings.
 MODELS: dict[str, type] = {
     "sg": SphericalGaussian,
+    "asg": AnisotropicSphericalGaussian,
     "multi-lobe": IndependentMultiLobe,
     "combined": CombinedMultiLobe,
 }
