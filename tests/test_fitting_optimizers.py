@@ -85,7 +85,8 @@ def curve(name: str):
 
 
 def significant_digits(x, truth) -> float:
-    return float(-np.log10(np.max(np.abs(np.asarray(x) - truth) / np.abs(truth))))
+    worst = np.max(np.abs(np.asarray(x) - truth) / np.abs(truth))
+    return float(-np.log10(max(worst, 1e-300)))  # an exact hit counts as 300 digits
 
 
 @pytest.mark.parametrize("method", LOCAL)
@@ -169,6 +170,26 @@ def test_local_methods_recover_two_spherical_gaussians(method):
     assert significant_digits(r.x, SG_TRUTH) >= 4, (r.x, r.nfev, r.message)
 
 
+# Smaller populations / fewer annealing iterations than the defaults keep these under ~2 s.
+SPHERE_GLOBAL_OPTIONS = {
+    "differential-evolution": {"popsize": 8, "tol": 1e-3},
+    "dual-annealing": {"maxiter": 200},
+}
+
+
+@pytest.mark.parametrize("method", GLOBAL)
+def test_global_methods_recover_one_spherical_gaussian_from_the_bounds_alone(method):
+    sg1 = SGSum(1)
+    truth = SG_TRUTH[:4]
+    strategies = [(ModelSampler(sg1, truth), 512), (UniformSphere(), 64)]
+    points = PointSet.importance(lambda d: sg1.eval(truth, d), strategies, seed=4)
+    obj = LobeObjective(sg1, points, norm="relative-l2", closed_form=False)
+    bounds = sg1.default_bounds()
+    params = Parameters.from_values(sg1.param_names, [0.5 * (lo + hi) for lo, hi in bounds], bounds)
+    r = minimize(obj, params, method, seed=3, options=SPHERE_GLOBAL_OPTIONS.get(method))
+    assert significant_digits(r.x, truth) >= 2, (r.x, r.message)
+
+
 def test_linear_fit_of_sg_amplitudes_on_the_sphere():
     # Axes and sharpness fixed: the model is linear in the two amplitudes, recovered exactly.
     fixed = [n for n in SG.param_names if not n.startswith("amplitude")]
@@ -206,6 +227,7 @@ def constrained_truth() -> np.ndarray:
     return np.array([res.x[0], res.x[1], 3.0 - res.x[0]])
 
 
+@pytest.mark.filterwarnings("ignore:delta_grad == 0.0")  # trust-constr on a linear constraint
 @pytest.mark.parametrize(
     ("method", "solve_for", "affine"),
     [("slsqp", None, False), ("trust-constr", None, False), ("lbfgsb", "b2", True),
@@ -371,6 +393,9 @@ def test_argument_errors_have_exact_messages():
         minimize(
             obj, Parameters.from_values(("b0", "b1", "b2"), [1, 1, 0], fixed=["b0", "b1", "b2"])
         )
-    with pytest.raises(ApproxlabError, match="non-finite value is an error"):
+    with (
+        pytest.raises(ApproxlabError, match="non-finite value is an error"),
+        np.errstate(all="ignore"),
+    ):
         nan_obj = ResidualObjective(lambda x, b: np.log(b[0] - 1.0) + 0 * x, DECAY_X, DECAY_X)
         minimize(nan_obj, Parameters.from_values(("b0",), [0.5]), "bfgs")

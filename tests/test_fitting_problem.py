@@ -12,7 +12,9 @@ import pytest
 from approxlab.domain import Axis, Domain
 from approxlab.errors import ApproxlabError
 from approxlab.fitting.executors import LocalExecutor
-from approxlab.fitting.objectives import PointSet
+from approxlab.fitting.objectives import LobeObjective, PointSet
+from approxlab.fitting.optimizers import method_info, method_names, minimize
+from approxlab.fitting.parameters import Parameters
 from approxlab.fitting.problem import CurveFitProblem, GGXLobe, LobeFitProblem
 from approxlab.fitting.starts import StartPlan
 from approxlab.fitting.sweep import sweep
@@ -158,3 +160,32 @@ def test_curve_fit_problem():
     np.testing.assert_allclose(result.x, [1.5, 1.3, 0.4], rtol=1e-8)
     assert result.error < 1e-8 and result.method == "trf"
     canonical_json(problem.config)
+
+
+@functools.cache
+def real_lobe_objective(least_squares: bool) -> tuple:
+    lobe = GGXLobe(CELL["roughness"], CELL["cos_theta"])
+    points = PointSet.importance(lobe, [(lobe, 1843), (UniformSphere(), 205)], seed=0)
+    model = SphericalGaussian()
+    ctx = {"view": lobe.view, "alpha": lobe.ggx.alpha, "albedo": points.f1}
+    params = Parameters.from_values(
+        model.param_names, model.guess(**ctx), model.default_bounds(**ctx)
+    )
+    return LobeObjective(model, points, closed_form=not least_squares), params
+
+
+@functools.cache
+def reference_fit_error() -> float:
+    obj, params = real_lobe_objective(False)
+    return obj.relative_l2(minimize(obj, params, "lbfgsb").x)
+
+
+@pytest.mark.parametrize(
+    "method", [m for m in method_names() if method_info(m).requires not in ("linear", "em_step")]
+)
+def test_every_method_reaches_the_same_fit_of_a_real_ggx_lobe(method):
+    # The closed-form and residual objectives share their minimizer up to MC error (1e-3 band
+    # measured at 2048 points); every method from the model's guess must find it.
+    obj, params = real_lobe_objective(method_info(method).least_squares)
+    r = minimize(obj, params, method, seed=0, max_nfev=3000)
+    assert obj.relative_l2(r.x) == pytest.approx(reference_fit_error(), rel=1e-3)

@@ -147,14 +147,12 @@ class Run:
         pmap: ParameterMap,
         *,
         constraints: Sequence[EqualityConstraint],
-        native_constraints: bool,
         callback: Callback | None,
         seed: int,
         max_nfev: int | None,
     ) -> None:
         self.objective, self.parameters, self.map = objective, parameters, pmap
         self.constraints = tuple(constraints)
-        self.native_constraints = native_constraints
         self.callback, self.seed, self.max_nfev = callback, seed, max_nfev
         self.rng = np.random.default_rng(seed)
         self.nfev = self.njev = self.nit = 0
@@ -184,7 +182,9 @@ class Run:
         self.nfev += 1
 
     def _violation(self, x: np.ndarray) -> float:
-        if not self.native_constraints or not self.constraints:
+        # Also for eliminated constraints: ~0 by construction, unless the solve had to clip to a
+        # bound, and then the infeasible point should rank below feasible ones.
+        if not self.constraints:
             return 0.0
         return max(abs(c(x)) for c in self.constraints)
 
@@ -335,7 +335,6 @@ def minimize(
         parameters,
         pmap,
         constraints=constraints,
-        native_constraints=spec.constraints,
         callback=callback,
         seed=int(seed),
         max_nfev=max_nfev,

@@ -1,3 +1,12 @@
-"""Built-in optimization methods; importing this package registers them (see ``optimizers``)."""
+"""Built-in optimization methods; importing this package registers them (see ``optimizers``).
 
-from . import em, global_search, least_squares, local  # noqa: F401
+Registration order is the order of the capabilities table: local, least squares, EM, global.
+"""
+
+# isort: off
+from . import local  # noqa: F401
+from . import least_squares  # noqa: F401
+from . import em  # noqa: F401
+from . import global_search  # noqa: F401
+
+# isort: on

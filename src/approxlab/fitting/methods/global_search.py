@@ -135,7 +135,9 @@ register(
         bounds="native",
         is_global=True,
         stochastic=True,
-        defaults={"niter": 50, "T": 1.0, "stepsize": 0.1, "interval": 50, "niter_success": None},
+        # stepsize: half the box width, so that hops leave the current basin (0.1 stayed stuck in
+        # the start's basin on the one-SG sphere fit).
+        defaults={"niter": 50, "T": 1.0, "stepsize": 0.5, "interval": 50, "niter_success": None},
     )
 )
 

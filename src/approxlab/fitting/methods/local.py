@@ -60,7 +60,7 @@ _register_scipy(
     "lbfgsb",
     "L-BFGS-B",
     "limited-memory BFGS with native bounds (scipy L-BFGS-B)",
-    {"gtol": 1e-10, "ftol": 1e-15, "maxiter": 15000, "maxcor": 10, "maxls": 20},
+    {"gtol": 1e-10, "ftol": 1e-13, "maxiter": 15000, "maxcor": 10, "maxls": 20},
     bounds="native",
     gradient=True,
 )
