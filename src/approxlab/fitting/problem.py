@@ -12,10 +12,12 @@ from typing import Any
 import numpy as np
 
 from ..errors import ApproxlabError, check_choice, check_positive_int, check_range
+from ..references.ggx import GGX, alpha_from_roughness
+from ..references.sampling import UniformSphere
 from ..sphere import view_direction
 from .constraints import integral_constraint
 from .objectives import NORMS, LobeObjective, PointSet, ResidualObjective
-from .optimizers import method_info
+from .optimizers import method_info, method_options
 from .parameters import Parameters
 from .result import CellResult
 from .starts import StartPlan, fit_from_starts
@@ -26,8 +28,6 @@ class GGXLobe:
     are its VNDF sampler, bound to v = view_direction(mu)."""
 
     def __init__(self, roughness: float, mu: float, *, g2: str = "height-correlated") -> None:
-        from ..references.ggx import GGX
-
         self.ggx = GGX(roughness, g2=g2)
         self.view = view_direction(mu)
 
@@ -80,6 +80,7 @@ class LobeFitProblem:
             "resample_model", resample_model, owner="LobeFitProblem", minimum=0
         )
         self.method = method_info(method).name
+        method_options(self.method, options)  # unknown options fail here, not in a worker
         self.options = dict(options or {})
         self.starts = starts or StartPlan()
         self.max_nfev = max_nfev
@@ -120,8 +121,6 @@ class LobeFitProblem:
 
     def point_set(self, coords: Mapping[str, float], seed: int) -> PointSet:
         """The cell's fixed point set (VNDF + defensive uniform sphere, balance heuristic)."""
-        from ..references.sampling import UniformSphere
-
         roughness, mu = self._cell(coords)
         lobe = GGXLobe(roughness, mu, g2=self.g2)
         n_uniform = round(self.samples * self.defensive)
@@ -150,8 +149,6 @@ class LobeFitProblem:
         )
 
     def fit_cell(self, coords: dict[str, float], hint: np.ndarray | None, seed: int) -> CellResult:
-        from ..references.ggx import alpha_from_roughness
-
         roughness, mu = self._cell(coords)
         objective = self.objective(coords, seed)
         albedo = objective.points.f1
@@ -208,6 +205,7 @@ class CurveFitProblem:
         self.fn, self.param_names, self.data, self.guess = fn, tuple(param_names), data, guess
         self.bounds, self.jac = bounds, jac
         self.method = method_info(method).name
+        method_options(self.method, options)  # unknown options fail here, not in a worker
         self.options = dict(options or {})
         self.starts = starts or StartPlan()
         self.max_nfev = max_nfev
