@@ -127,6 +127,8 @@ def test_config_is_json_and_errors_are_clear():
     )
     with pytest.raises(ApproxlabError, match="The 'method' parameter of minimize must be one of"):
         LobeFitProblem(SphericalGaussian(), method="newton")
+    with pytest.raises(ApproxlabError, match="Unknown option 'gtoll' for method 'bfgs'"):
+        LobeFitProblem(SphericalGaussian(), method="bfgs", options={"gtoll": 1e-3})
 
 
 def test_lobe_problem_in_a_real_sweep():

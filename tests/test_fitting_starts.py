@@ -41,6 +41,13 @@ def test_scan_keeps_the_lowest_sobol_candidates():
     with pytest.raises(ApproxlabError, match="needs finite bounds on every free parameter"):
         scan(DoubleWell(), Parameters.from_values(("x",), [0.0]))
 
+    class Broken(DoubleWell):
+        def value(self, x):
+            return np.nan if x[0] > 1.5 else super().value(x)
+
+    with pytest.raises(ApproxlabError, match="non-finite value at the scan point"):
+        scan(Broken(), PARAMS, candidates=32)
+
 
 def test_plan_labels_and_scan_cost():
     plan = StartPlan(scan=2, scan_candidates=16)

@@ -10,7 +10,15 @@
 from .constraints import EqualityConstraint, integral_constraint
 from .mixture import MixtureLikelihood, VMFMixture
 from .objectives import LobeObjective, ModelSampler, Objective, PointSet, ResidualObjective
-from .optimizers import MethodSpec, capabilities, method_info, method_names, minimize, register
+from .optimizers import (
+    MethodSpec,
+    capabilities,
+    method_info,
+    method_names,
+    method_options,
+    minimize,
+    register,
+)
 from .parameters import Parameter, ParameterMap, Parameters, TieExpression
 from .problem import CurveFitProblem, GGXLobe, LobeFitProblem
 from .result import CellResult, FitResult
@@ -42,6 +50,7 @@ __all__ = [
     "integral_constraint",
     "method_info",
     "method_names",
+    "method_options",
     "minimize",
     "register",
     "scan",

@@ -39,7 +39,7 @@ class Sampler(Protocol):
     def pdf(self, dirs: np.ndarray) -> np.ndarray: ...
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class ModelSampler:
     """A model's own sampler at a fixed parameter vector, as a :class:`Sampler`."""
 
@@ -68,7 +68,7 @@ def _balance_weights(dirs: np.ndarray, strategies: Sequence[tuple[Sampler, int]]
     return np.divide(1.0, denom, out=np.zeros_like(denom), where=denom > 0)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class PointSet:
     """A fixed quadrature on the sphere: directions, reference values f and weights w.
 

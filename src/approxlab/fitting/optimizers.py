@@ -110,7 +110,9 @@ def capabilities() -> list[dict[str, Any]]:
     ]
 
 
-def _merge_options(spec: MethodSpec, options: Mapping[str, Any] | None) -> dict[str, Any]:
+def method_options(method: str, options: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The method's defaults updated by ``options``; unknown names are an error."""
+    spec = method_info(method)
     opts = dict(spec.defaults)
     for key, value in (options or {}).items():
         if key not in spec.defaults:
@@ -312,7 +314,7 @@ def minimize(
     """Minimize ``objective`` over the free ``parameters`` (starting at their values) with a
     registered ``method``. ``start`` is the label recorded in the result."""
     spec = method_info(method)
-    opts = _merge_options(spec, options)
+    opts = method_options(method, options)
     if max_nfev is not None:
         max_nfev = check_positive_int("max_nfev", max_nfev, owner="minimize")
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer):

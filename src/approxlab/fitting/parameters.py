@@ -299,7 +299,8 @@ class Parameters(Sequence[Parameter]):
     def bounds(self) -> list[tuple[float, float]]:
         return [(p.min, p.max) for p in self._params]
 
-    def index(self, name: str) -> int:  # type: ignore[override]
+    def position(self, name: str) -> int:
+        """Index of ``name`` in the full vector."""
         return self._index[self[name].name]
 
     def with_values(self, x: Sequence[float] | np.ndarray, *, clip: bool = False) -> Parameters:
@@ -317,7 +318,7 @@ class Parameters(Sequence[Parameter]):
 
     def replaced(self, name: str, **changes) -> Parameters:
         """A copy with one parameter's fields changed (e.g. ``vary=False`` or ``tie="2*b"``)."""
-        i = self.index(name)
+        i = self.position(name)
         out = list(self._params)
         out[i] = replace(out[i], **changes)
         return Parameters(out)
@@ -436,7 +437,7 @@ class ParameterMap:
     def _assemble(self, x: np.ndarray) -> np.ndarray:
         self._apply_ties(x, None)
         for name, solve in self.solved.items():
-            i = self.parameters.index(name)
+            i = self.parameters.position(name)
 
             def with_value(s: float, i: int = i, x: np.ndarray = x) -> np.ndarray:
                 y = x.copy()

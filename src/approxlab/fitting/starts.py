@@ -26,7 +26,7 @@ from .parameters import ParameterMap, Parameters
 from .result import FitResult
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Start:
     """A labelled full parameter vector to start from."""
 
@@ -52,7 +52,12 @@ def scan(
     points = lo + sobol_points(candidates, pmap.size, seed=seed) * (hi - lo)
     xs = [pmap.full(p) for p in points]
     values = np.array([objective.value(x) for x in xs])
-    values = np.where(np.isfinite(values), values, np.inf)
+    if not np.all(np.isfinite(values)):
+        bad = xs[int(np.flatnonzero(~np.isfinite(values))[0])]
+        raise ApproxlabError(
+            f"The objective returned a non-finite value at the scan point "
+            f"x={np.array2string(bad, precision=6)}; a non-finite value is an error."
+        )
     best = np.argsort(values, kind="stable")[:keep]
     return [Start(f"scan-{i + 1}", xs[j]) for i, j in enumerate(best)]
 

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from ...errors import ApproxlabError
+from ...errors import ApproxlabError, check_positive_int
 from ..optimizers import MethodSpec, Outcome, Run, register
 from ..result import STATUS_CONVERGED, STATUS_MAXITER
 
@@ -20,9 +20,10 @@ def _em(run: Run, opts: dict[str, Any]) -> Outcome:
             "The method 'em' updates every parameter at once and needs all of them free; "
             f"got {run.map.size} free of {len(run.parameters)}."
         )
+    maxiter = check_positive_int("maxiter", opts["maxiter"], owner="em")
     lo, hi = run.map.lower, run.map.upper
     z, f = run.z0, run.start_fun
-    for it in range(int(opts["maxiter"])):
+    for it in range(maxiter):
         z_new = np.clip(run.objective.em_step(run.map.full(z)), lo, hi)
         f_new = run.fun(z_new)
         run.tick()

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import minimize as scipy_minimize
 
-from ...errors import check_choice, check_range
+from ...errors import check_choice, check_positive_int, check_range
 from ..optimizers import MethodSpec, Outcome, Run, library_status, register
 from ..result import STATUS_CONVERGED, STATUS_FAILED, STATUS_MAXITER
 
@@ -106,10 +106,11 @@ def _gradient_descent(run: Run, opts: dict[str, Any]) -> Outcome:
     t = float(check_range("learning_rate", opts["learning_rate"], 0.0, np.inf, low_open=True))
     c = float(check_range("armijo_c", opts["armijo_c"], 0.0, 1.0, low_open=True, high_open=True))
     shrink = float(check_range("shrink", opts["shrink"], 0.0, 1.0, low_open=True, high_open=True))
+    maxiter = check_positive_int("maxiter", opts["maxiter"], owner="gradient-descent")
     z = run.z0.copy()
     f = run.start_fun
     g = run.grad(z)
-    for it in range(int(opts["maxiter"])):
+    for it in range(maxiter):
         gg = float(g @ g)
         if np.sqrt(gg) <= opts["gtol"]:
             return Outcome(STATUS_CONVERGED, "Gradient norm below gtol.", it)
