@@ -1,5 +1,7 @@
 """Discovery: recovery of a known formula, seed reproducibility, the front, refit and export."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -110,3 +112,29 @@ def test_bad_data():
         discover({"r": R}, np.full(R.shape, np.nan), generations=1)
     with pytest.raises(ApproxlabError, match="function name"):
         discover({"exp": R}, TARGET, generations=1)
+
+
+def test_cli_discover_end_to_end(tmp_path):
+    from typer.testing import CliRunner
+
+    from approxlab.cli import app
+    from approxlab.domain import Domain
+    from approxlab.tables import tabulate, write_dataset
+
+    node = {"size": 12, "sampling": "node"}  # the same grid as R, MU above
+    axes = Domain.from_dict({"axes": [{"name": "r", **node}, {"name": "mu", **node}]})
+    ds = tabulate(lambda r, mu: {"y": r * np.exp2(-5 * mu)}, axes, {"what": "synthetic"})
+    table = write_dataset(ds, tmp_path / "t.nc")
+    args = [str(table), "--var", "y", "--out", str(tmp_path / "o"), "--seed", "1"]
+    result = CliRunner().invoke(
+        app, ["discover", *args, "--generations", "10", "--population", "60"]
+    )
+    assert result.exit_code == 0, result.output
+    front = json.loads((tmp_path / "o" / "front.json").read_text())["front"]
+    # the command runs exactly the library's search on the table's grid
+    r, mu = np.meshgrid(ds["r"].values, ds["mu"].values, indexing="ij")
+    same = discover({"r": r, "mu": mu}, ds["y"].values, seed=1, generations=10, population=60)
+    assert [FrontMember(**m) for m in front] == list(same.front)
+    assert "float y_" in (tmp_path / "o" / "front.glsl").read_text()
+    bad = CliRunner().invoke(app, ["discover", str(table), "--var", "z", "--out", str(tmp_path)])
+    assert bad.exit_code != 0
