@@ -14,7 +14,7 @@ import typer
 
 from ..errors import ApproxlabError
 
-COMMAND_MODULES = ["acquire", "run", "runs", "fit"]
+COMMAND_MODULES = ["acquire", "run", "runs", "fit", "discover"]
 
 app = typer.Typer(
     name="approxlab",
