@@ -14,16 +14,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from approxlab.fitting.executors import single_threaded_blas
 from approxlab.fitting.objectives import Objective
 from approxlab.sphere import spherical_to_cartesian, to_world
 
 
 @pytest.fixture(autouse=True)
 def _one_blas_thread():
-    """The fitting tests solve tiny problems on 2 shared cores, where BLAS threads only spin."""
-    from threadpoolctl import threadpool_limits
-
-    with threadpool_limits(1):
+    """The fitting tests solve tiny problems on 2 shared cores, where BLAS threads only spin
+    (L-BFGS-B ran 4x slower with two OpenBLAS threads under load)."""
+    with single_threaded_blas():
         yield
 
 
