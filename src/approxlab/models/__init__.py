@@ -36,3 +36,21 @@ __all__ = [
 from .ltc import LTC  # appended by the LTC case (H9)
 
 __all__ += ["LTC"]
+
+# curve models and the DFG forms (H8)
+from .curves import Lerp, Piecewise, Polynomial, Rational  # noqa: E402
+from .dfg_forms import DFGForm, dfg_form  # noqa: E402
+from .expression import ExpressionModel, parametrize  # noqa: E402
+from .transforms import Transformed  # noqa: E402
+
+__all__ += [
+    "DFGForm",
+    "ExpressionModel",
+    "Lerp",
+    "Piecewise",
+    "Polynomial",
+    "Rational",
+    "Transformed",
+    "dfg_form",
+    "parametrize",
+]
