@@ -1,0 +1,146 @@
+"""The exported GLSL on a real OpenGL driver (Mesa llvmpipe, headless EGL) against the software
+shaders, for the same table, environment and G-buffer.
+
+Why the two agree to ~1e-6 (the issue asks 1e-3 on 99.9 % of pixels; measured: worst pixel
+1.2e-6 relative for the lobe models, see docs/export.md):
+- geometry: the GL runner uploads the scene's float64 normals and views as float32, so both see
+  the same pixels (0.6e-7 relative direction rounding);
+- LUT texel centres: the shader's texcoord (to_index + 0.5) / N is LobeTable.lookup's index x,
+  and llvmpipe filters LUTs with float weights (real GPUs use 8-bit sub-texel weights: an
+  O(1 / 512) parameter error between texel centres, which would not pass 1e-3);
+- cube seams and mip blending: render/cubemap.py emulates GL_TEXTURE_CUBE_MAP_SEAMLESS +
+  LINEAR_MIPMAP_LINEAR to 4e-6 (tests/test_export_glrunner.py), the level is the same
+  log_4(lambda_0 / lambda) rule;
+- float32 arithmetic in the shader (exp, cos/sin of angles up to pi/2, log2): ~1e-6.
+The environment is strictly positive, so every pixel's relative difference is defined.
+"""
+
+import numpy as np
+import pytest
+
+from approxlab.domain import ibl_domain
+from approxlab.export.dds import read_dds
+from approxlab.export.shaders import (
+    ChainConstants,
+    dfg_dataset,
+    write_lobe_shader,
+    write_split_sum_shader,
+)
+from approxlab.models import CombinedMultiLobe, IndependentMultiLobe
+from approxlab.render.lobe_shaders import guess_table, shade_lobes
+from approxlab.render.prefilter import prefilter_gaussian, prefilter_ggx
+from approxlab.render.scenes import sphere_scene
+from approxlab.render.splitsum import dfg_table, shade_split_sum
+
+from ._export_fixtures import procedural_env
+
+glrunner = pytest.importorskip("approxlab.export.glrunner")
+
+#: The runner's G-buffer main, calling the exported function (the file's own main is off).
+GBUFFER_MAIN = """
+uniform float materialRoughness;
+uniform vec3 materialF0;
+void main()
+{
+    ivec2 p = ivec2(gl_FragCoord.xy);
+    vec4 v = texelFetch(g_view, p, 0);
+    vec3 n = texelFetch(g_normal, p, 0).xyz;
+    if (v.w < 0.5) { frag_color = vec4(0.0); return; }
+    frag_color = vec4(CALL, 1.0);
+}
+"""
+SIZE = 64
+TOLERANCE, SHARE = 1e-3, 0.999
+
+
+@pytest.fixture(scope="module")
+def gl():
+    try:
+        runner = glrunner.GLRunner()
+    except Exception as exc:  # no EGL driver on this machine
+        pytest.skip(f"no headless OpenGL: {exc}")
+    yield runner
+    runner.release()
+
+
+@pytest.fixture(scope="module")
+def env():
+    return procedural_env(64)
+
+
+def _render(gl, path, layout, cube_name, chain, call, scene, uniforms):
+    """Shade ``scene`` with the exported file at ``path`` (its #version line is the runner's)."""
+    text = path.read_text()
+    assert text.startswith("#version 450 core\n")
+    body = text.split("\n", 1)[1]
+    source = "#define APPROXLAB_NO_MAIN\n" + body + GBUFFER_MAIN.replace("CALL", call)
+    prefix = "lobeLut" if cube_name == "sgChain" else "dfgLut"
+    textures = {
+        f"{prefix}{k}": gl.texture2d(read_dds(path.with_name(f)))
+        for k, f in enumerate(layout["files"])
+    }
+    textures[cube_name] = gl.cubemap([c.faces for c in chain.chain.levels])
+    uniforms = {k: v for k, v in uniforms.items() if k in source}
+    try:
+        out = gl.shade(
+            source, scene.normal, scene.view, scene.mask.astype(float), textures=textures,
+            uniforms=uniforms,
+        )  # fmt: skip
+    finally:
+        for tex in textures.values():
+            tex.release()
+    return out[..., :3]
+
+
+def _compare(gl_img, sw_img, mask):
+    rel = np.abs(gl_img[mask] - sw_img[mask]) / np.abs(sw_img[mask])
+    assert np.all(gl_img[~mask] == 0.0)
+    assert np.mean(rel <= TOLERANCE) >= SHARE, np.quantile(rel, [0.5, 0.999, 1.0])
+    return rel
+
+
+@pytest.fixture(scope="module")
+def sg_chain(env):
+    return prefilter_gaussian(env, size=32)
+
+
+LOBE_MODELS = {
+    "combined-equal-energy": CombinedMultiLobe(4),
+    "combined-free": CombinedMultiLobe(4, amplitude="free"),
+    "combined-artifact-free": CombinedMultiLobe(3, amplitude="free", artifact_free=True),
+    "multilobe-independent": IndependentMultiLobe(2),
+}
+
+
+@pytest.mark.parametrize("name", sorted(LOBE_MODELS))
+@pytest.mark.parametrize("roughness", [0.2, 0.6])
+def test_lobe_models_gl_match_software(gl, sg_chain, tmp_path, name, roughness):
+    table = guess_table(LOBE_MODELS[name], ibl_domain(6, 8), samples=128)
+    scene = sphere_scene(SIZE, roughness)
+    path = tmp_path / "lobes.frag"
+    layout = write_lobe_shader(table, path, ChainConstants.of(sg_chain))
+    img = _render(
+        gl, path, layout, "sgChain", sg_chain, "lobeIBL(n, v.xyz, materialRoughness)", scene,
+        {"materialRoughness": roughness},
+    )  # fmt: skip
+    rel = _compare(img, shade_lobes(scene, sg_chain, table), scene.mask)
+    assert rel.max() < 1e-4  # measured 1.2e-6: far inside, a convention error shows as O(1)
+
+
+@pytest.mark.parametrize("direction", ["reflection", "dominant"])
+def test_split_sum_gl_matches_software(gl, env, tmp_path, direction):
+    chain = prefilter_ggx(env, size=16)
+    dfg = dfg_table(16, samples=256)
+    scene = sphere_scene(SIZE, 0.5)
+    path = tmp_path / "split.frag"
+    layout = write_split_sum_shader(
+        path, ChainConstants.of(chain), dfg=dfg_dataset(dfg), direction=direction
+    )
+    img = _render(
+        gl, path, layout, "ggxChain", chain,
+        "splitSumIBL(n, v.xyz, materialRoughness, materialF0)", scene,
+        {"materialRoughness": 0.5, "materialF0": (1.0, 1.0, 1.0)},
+    )  # fmt: skip
+    sw = shade_split_sum(scene, chain, direction=direction, table=dfg)
+    rel = _compare(img, sw, scene.mask)
+    assert rel.max() < 1e-4
