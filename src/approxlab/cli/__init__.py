@@ -14,7 +14,7 @@ import typer
 
 from ..errors import ApproxlabError
 
-COMMAND_MODULES = ["acquire", "run", "runs", "fit", "discover"]
+COMMAND_MODULES = ["acquire", "run", "runs", "fit", "discover", "export"]
 
 app = typer.Typer(
     name="approxlab",

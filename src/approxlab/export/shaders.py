@@ -611,16 +611,119 @@ def write_split_sum_shader(
     return {**(layout or {}), "shader": str(path)}
 
 
+# --- a table file, whatever it holds ---------------------------------------------------------
+
+EXPORT_FORMATS = ("glsl", "hlsl", "exr", "dds", "png", "h")
+_LUT_SUFFIX = {"exr": ".exr", "dds": ".dds", "png": ".png", "h": ".h"}
+
+
+def table_kind(table: xr.Dataset) -> str:
+    """'lobe' (a fitted lobe table: config_json names its model), 'dfg' (scale, bias) or 'ltc'."""
+    if "config_json" in table.attrs and "model" in str(table.attrs["config_json"]):
+        return "lobe"
+    if {"scale", "bias"} <= set(map(str, table.data_vars)):
+        return "dfg"
+    if {"M", "magnitude"} <= set(map(str, table.data_vars)):
+        return "ltc"
+    raise ApproxlabError(
+        "The table is neither a fitted lobe table (config_json naming a model), a DFG table "
+        "(scale, bias) nor an LTC table (M, magnitude); it has "
+        f"{sorted(map(str, table.data_vars))}."
+    )
+
+
+def export_table(
+    table: xr.Dataset,
+    out: str | os.PathLike[str],
+    fmt: str,
+    *,
+    chain_size: int | None = None,
+    texels_per_width: float | None = None,
+    direction: str | None = None,
+    dds_format: str = "rgba32f",
+) -> list[Path]:
+    """Export a table file's contents; returns the files written (shader first, then LUTs).
+
+    ``fmt`` 'glsl' / 'hlsl': the shader at ``out`` and its LUT beside it (lobe and DFG tables;
+    LTC tables: GLSL only, export/ltc_glsl.py with ltc_1.dds and ltc_2.dds beside it). The
+    shaders' chain constants follow prefilter.py's rules for faces of ``chain_size`` texels at
+    ``texels_per_width`` (defaults: 256 for the Gaussian chain, 128 for the GGX chain, the
+    prefilter defaults of a 1024 x 512 map). ``direction`` (split-sum only): 'reflection'
+    (default) or 'dominant'. Other formats write the LUT itself (export/luts.py), ``out``'s
+    extension matching the format.
+    """
+    from ..render.lobe_shaders import lobe_table
+
+    out = Path(out)
+    check_choice("format", fmt, EXPORT_FORMATS, owner="export")
+    kind = table_kind(table)
+    if direction is not None and not (kind == "dfg" and fmt in LANGUAGES):
+        raise ApproxlabError(
+            "The 'direction' option applies to the split-sum shader of a DFG table (--format "
+            f"glsl or hlsl) only; got it for a {kind} table with format {fmt!r}."
+        )
+    for option, value in (("chain_size", chain_size), ("texels_per_width", texels_per_width)):
+        if value is not None and fmt not in LANGUAGES:
+            raise ApproxlabError(
+                f"The '{option}' option applies to shader formats only; got format {fmt!r}."
+            )
+    if dds_format != "rgba32f" and fmt != "dds":
+        raise ApproxlabError(
+            f"The 'dds_format' option applies to format 'dds' only; got format {fmt!r}."
+        )
+    k = 2.0 if texels_per_width is None else texels_per_width
+    if fmt in _LUT_SUFFIX and out.suffix.lower() != _LUT_SUFFIX[fmt]:
+        raise ApproxlabError(
+            f"The output file of format {fmt!r} must end in {_LUT_SUFFIX[fmt]}; got {str(out)!r}."
+        )
+    if kind == "ltc":
+        return _export_ltc(table, out, fmt)
+    lobes = lobe_table(table) if kind == "lobe" else None
+    if fmt not in LANGUAGES:
+        variables = list(lobes.variables) if lobes is not None else ["scale", "bias"]
+        source = lobes.table if lobes is not None else table
+        layout = write_lut(source, out, variables=variables, dds_format=dds_format, name=kind)
+        return [out.with_name(f) for f in layout["files"]]
+    if lobes is not None:
+        chain = gaussian_chain_constants(chain_size or 256, k)
+        layout = write_lobe_shader(lobes, out, chain, lang=fmt)
+    else:
+        chain = ggx_chain_constants(chain_size or 128, k)
+        layout = write_split_sum_shader(
+            out, chain, dfg=table, direction=direction or "reflection", lang=fmt
+        )
+    return [out, *(out.with_name(f) for f in layout["files"])]
+
+
+def _export_ltc(table: xr.Dataset, out: Path, fmt: str) -> list[Path]:
+    """H9's LTC shader functions and its two textures (export/ltc_glsl.py, export/ltc.py)."""
+    from .ltc import write_ltc_textures
+    from .ltc_glsl import write_ltc_glsl
+
+    if fmt != "glsl":
+        raise ApproxlabError(
+            "An LTC table exports as --format glsl (the shader functions with ltc_1.dds and "
+            f"ltc_2.dds beside it); got format {fmt!r}."
+        )
+    paths = write_ltc_textures(table, out.parent)
+    size = int(table["M"].shape[0])
+    write_ltc_glsl(out, lut_size=size)
+    return [out, *paths]
+
+
 __all__ = [
     "DIRECTIONS",
+    "EXPORT_FORMATS",
     "LANGUAGES",
     "ChainConstants",
     "dfg_dataset",
+    "export_table",
     "gaussian_chain_constants",
     "ggx_chain_constants",
     "lobe_shader",
     "lut_path_for",
     "split_sum_shader",
+    "table_kind",
     "write_lobe_shader",
     "write_split_sum_shader",
 ]
