@@ -25,18 +25,19 @@ exp(-2 pi^2) = 3e-9 of its spectrum at the Nyquist frequency) and the level of a
 
 which is linear in log lambda; :meth:`GaussianChain.sample` blends levels floor(lod) and
 floor(lod) + 1 linearly in that lod, exactly as GLSL ``textureLod(cube, dir, lod)`` does, so a
-shader only needs lambda_0 and L. The chain runs down to N = 1 (lambda = 1 / (16 k^2)... with
-k = 2, 1/64 at N = 1: within 1 % of the plain average of the map).
+shader only needs lambda_0 and L. The chain runs down to N = 1, where lambda = 1 / (4 k^2)
+(1/16 for k = 2: a nearly uniform kernel); sharper lobes than lambda_0 read level 0, wider ones
+than the last level read the last level.
 
 The kernel is truncated where exp(lambda (c - 1)) < 1e-6, i.e. beyond the cap
 lambda (1 - c) > ln(1e6): the normalized SG's mass outside that cap is exactly
 (e^(-ln 1e6) - e^(-2 lambda)) / (1 - e^(-2 lambda)) <= 1e-6 of the total, far below the
 accuracy asked of a level. The source of level m is the equirect map box-downsampled
 (solid-angle weighted, render/envmap.py) to the coarsest resolution that still has
-``source_texels_per_sigma`` (default 6) polar texel spacings pi / H per sigma_m, or the full
-map: replacing the full-resolution sum by a coarser one changes a level by the texel's
-second-moment blur, of relative size (h / sigma)^2 / 12, 2e-3 at a single bright texel's peak
-and much less on real maps (measured in tests/test_render_prefilter.py).
+``source_texels`` (default 6) polar texel spacings pi / H per sigma_m and at least
+MIN_SOURCE_HEIGHT rows, or the full map: replacing the full-resolution sum by a coarser one
+changes a level by the texel's second-moment blur, of relative size (h / sigma)^2 / 12, 2e-3 at
+a single bright texel's peak and much less on real maps (tests/test_render_prefilter.py).
 
 **GGX chain** (the split-sum baseline, Karis 2013, "Real Shading in Unreal Engine 4"): with
 n = v = r = d, K(c) = D(h) max(c, 0) for l at cos c to d, h = (d + l) / |d + l|, (n . h)^2 =
@@ -53,9 +54,9 @@ split-sum shader multiplies it by the DFG (scale, bias) table. A GGX lobe's l sp
 
 alpha = max(roughness^2, ALPHA_MIN); the chain ends at the first level with alpha_m >= 1
 (N = 2 for k = 2). The NDF's tails fall only as theta^-4, so the sum runs over the whole
-hemisphere; to keep it fast it walks a quadtree of box-downsampled equirect levels and uses a
-coarse texel whenever it lies farther than ``tree_ratio`` of its own size from d, where the
-kernel is smooth at that scale (relative second derivative 16 / theta^2 for theta^-4).
+hemisphere; to keep it fast the kernel is split by a smooth partition of unity into a core and
+annuli of doubling radius, each summed from a source level as coarse as its distance from d
+allows (:func:`_ggx_sums`): far from d the kernel varies only on the scale of theta.
 """
 
 from __future__ import annotations
