@@ -101,6 +101,7 @@ _HLSL_TOKENS = {
 def _to_hlsl(text: str) -> str:
     text = re.sub(r"\b(" + "|".join(_HLSL_TOKENS) + r")\b", lambda m: _HLSL_TOKENS[m[1]], text)
     text = re.sub(r"^const ", "static const ", text, flags=re.M)
+    text = text.replace("atan(sqrt(", "atan2(sqrt(")  # the two-argument arc tangent
     # float[N](a, b) array initializers -> {a, b}
     return re.sub(r"float\[\d+\]\(([^)]*)\)", r"{\1}", text)
 
@@ -146,13 +147,17 @@ _UNIT = {
     "square": "sqrt(max(0.0, (x - {lo}) / ({hi} - {lo})))",
     "sqrt": "((x - {lo}) / ({hi} - {lo})) * ((x - {lo}) / ({hi} - {lo}))",
     "one-minus-square": "sqrt(max(0.0, ({hi} - x) / ({hi} - {lo})))",
-    "angle": "(acos({lo}) - acos(clamp(x, -1.0, 1.0))) / (acos({lo}) - acos({hi}))",
+    # acos(x) as atan(sqrt(1 - x^2), x): llvmpipe's acos is off by 1.6e-4 rad, this by 2e-6.
+    "angle": "({alo} - atan(sqrt(max(0.0, 1.0 - x * x)), clamp(x, -1.0, 1.0))) / ({alo} - {ahi})",
 }
 
 
 def _axis_function(axis: dict[str, Any], fname: str) -> str:
     """float fname(float x): the texture coordinate of value x on this LUT axis."""
-    unit = _UNIT[axis["mapping"]].format(lo=_num(axis["low"]), hi=_num(axis["high"]))
+    lo, hi = float(axis["low"]), float(axis["high"])
+    acos = {"alo": _num(math.acos(max(-1.0, min(1.0, lo))))}
+    acos["ahi"] = _num(math.acos(max(-1.0, min(1.0, hi))))
+    unit = _UNIT[axis["mapping"]].format(lo=_num(lo), hi=_num(hi), **acos)
     size = int(axis["size"])
     if axis["sampling"] == "centre":
         # index = u N - 0.5, so (index + 0.5) / N = u: the mapped value is the texcoord itself.

@@ -1,0 +1,175 @@
+"""Generated shader code: every variant validates with glslangValidator (GLSL and HLSL), the LUT
+texcoord functions mirror Axis.to_index on a real GL driver, the chain constants are
+prefilter.py's, and the code carries its constants, derivation and layout."""
+
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+from approxlab.domain import Axis, Domain, ibl_domain
+from approxlab.errors import ApproxlabError
+from approxlab.export.luts import write_lut
+from approxlab.export.shaders import (
+    ChainConstants,
+    _axis_function,
+    gaussian_chain_constants,
+    ggx_chain_constants,
+    lobe_shader,
+    split_sum_shader,
+    write_lobe_shader,
+)
+from approxlab.models import CombinedMultiLobe, IndependentMultiLobe, SphericalGaussian
+from approxlab.models.dfg_forms import FORM_NAMES
+from approxlab.render.envmap import EnvMap
+from approxlab.render.lobe_shaders import guess_table
+from approxlab.render.prefilter import prefilter_gaussian, prefilter_ggx
+
+GLSLANG = shutil.which("glslangValidator")
+needs_glslang = pytest.mark.skipif(GLSLANG is None, reason="glslang-tools not installed")
+
+MODELS = {
+    "combined-equal-energy": CombinedMultiLobe(4),
+    "combined-free": CombinedMultiLobe(3, amplitude="free"),
+    "combined-artifact-free": CombinedMultiLobe(4, amplitude="free", artifact_free=True),
+    "combined-1": CombinedMultiLobe(1, amplitude="free"),
+    "multilobe-independent": IndependentMultiLobe(3),
+}
+
+
+def _validate(path, lang, tmp_path):
+    if lang == "glsl":
+        cmd = [GLSLANG, "-S", "frag", str(path)]
+    else:
+        cmd = [
+            GLSLANG,
+            "-V",
+            "-D",
+            "-S",
+            "frag",
+            "-e",
+            "main",
+            str(path),
+            "-o",
+            str(tmp_path / "o.spv"),
+        ]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stdout + res.stderr
+
+
+@needs_glslang
+@pytest.mark.parametrize("lang", ["glsl", "hlsl"])
+@pytest.mark.parametrize("name", sorted(MODELS))
+def test_lobe_shaders_validate(tmp_path, name, lang):
+    table = guess_table(MODELS[name], ibl_domain(3, 4), samples=64)
+    path = tmp_path / f"s.{lang}"
+    layout = write_lobe_shader(table, path, gaussian_chain_constants(128), lang=lang)
+    _validate(path, lang, tmp_path)
+    text = path.read_text()
+    assert "SG_LAMBDA0 = 1024.0" in text and "SG_MAX_LEVEL = 7.0" in text
+    for channel in layout["channels"]:  # the layout comment names every channel
+        assert f"{channel['file']}.{channel['channel']} = {channel['variable']}" in text
+    if lang == "hlsl":
+        assert "vec3" not in text and "mix(" not in text and "uniform " not in text
+
+
+def _dfg_layout(tmp_path, fmt=".dds"):
+    dom = ibl_domain(4, 4)
+    ds = dom.empty_dataset()
+    ds["scale"] = (dom.names, np.full((4, 4), 0.5))
+    ds["bias"] = (dom.names, np.full((4, 4), 0.1))
+    return write_lut(ds, tmp_path / f"dfg{fmt}", variables=["scale", "bias"])
+
+
+@needs_glslang
+@pytest.mark.parametrize("lang", ["glsl", "hlsl"])
+@pytest.mark.parametrize("direction", ["reflection", "dominant"])
+@pytest.mark.parametrize("dfg", ["lut", *FORM_NAMES])
+def test_split_sum_shaders_validate(tmp_path, lang, direction, dfg):
+    kwargs = {"layout": _dfg_layout(tmp_path)} if dfg == "lut" else {"dfg_form": dfg}
+    text = split_sum_shader(ggx_chain_constants(128), direction=direction, lang=lang, **kwargs)
+    path = tmp_path / f"s.{lang}"
+    path.write_text(text)
+    _validate(path, lang, tmp_path)
+    assert ("getSpecularDominantDir" in text or "dominant direction" in text) == (
+        direction == "dominant"
+    )
+
+
+def test_16_bit_png_luts_are_rescaled_in_the_shader(tmp_path):
+    text = split_sum_shader(ggx_chain_constants(16), layout=_dfg_layout(tmp_path, ".png"))
+    assert "scale = 0.5 + 1.0 * scale;" in text  # bias + scale * texel (constant channel)
+
+
+def test_chain_constants_are_the_prefilter_chains():
+    env = EnvMap.constant(1.0, 16)
+    assert gaussian_chain_constants(8) == ChainConstants.of(prefilter_gaussian(env, size=8))
+    assert ggx_chain_constants(8) == ChainConstants.of(prefilter_ggx(env, size=8))
+    assert ggx_chain_constants(8, 4.0) == ChainConstants.of(
+        prefilter_ggx(env, size=8, texels_per_width=4.0)
+    )
+
+
+AXES = [
+    Axis("cos_theta", 7, mapping=m, sampling=s, low=lo, high=1.0)
+    for m, lo in (
+        ("linear", 0.0),
+        ("square", 0.1),
+        ("sqrt", 0.0),
+        ("one-minus-square", 0.0),
+        ("angle", 0.05),
+    )
+    for s in ("centre", "node")
+]
+
+
+@pytest.fixture(scope="module")
+def gl():
+    glrunner = pytest.importorskip("approxlab.export.glrunner")
+    try:
+        runner = glrunner.GLRunner()
+    except Exception as exc:
+        pytest.skip(f"no headless OpenGL: {exc}")
+    yield runner
+    runner.release()
+
+
+def test_texcoord_functions_mirror_axis_to_index_on_gl(gl):
+    # Values across (and beyond) each axis; the GL result must be (to_index + 0.5) / size.
+    values = np.linspace(0.0, 1.0, 16)
+    for axis in AXES:
+        src = _axis_function(axis.to_dict(), "coord") + (
+            "void main(){ float x = texelFetch(g_normal, ivec2(gl_FragCoord.xy), 0).x;"
+            " frag_color = vec4(coord(x), 0.0, 0.0, 1.0); }"
+        )
+        n = np.zeros((1, values.size, 3))
+        n[0, :, 0] = values
+        out = gl.shade(src, n, n, np.ones((1, values.size)))[0, :, 0]
+        x = np.clip(values, axis.low, axis.high)  # mappings are defined on [low, high]
+        want = (axis.to_index(x) + 0.5) / axis.size
+        inside = (values >= axis.low) & (values <= axis.high)
+        # float32 (acos, sqrt) against float64: 1e-6 absolute in texcoord is 1e-5 texel.
+        np.testing.assert_allclose(out[inside], want[inside], atol=2e-6, err_msg=str(axis))
+
+
+def test_bad_input(tmp_path):
+    layout = _dfg_layout(tmp_path)
+    with pytest.raises(ApproxlabError, match="must be a CombinedMultiLobe or"):
+        lobe_shader(SphericalGaussian(), layout, gaussian_chain_constants(8))
+    with pytest.raises(ApproxlabError, match="must hold"):
+        lobe_shader(CombinedMultiLobe(2, amplitude="free"), layout, gaussian_chain_constants(8))
+    with pytest.raises(ApproxlabError, match="exactly one of"):
+        split_sum_shader(ggx_chain_constants(8))
+    with pytest.raises(ApproxlabError, match="'lang' parameter of split_sum_shader"):
+        split_sum_shader(ggx_chain_constants(8), dfg_form="karis-2013", lang="msl")
+    exr = _dfg_layout(tmp_path, ".exr")
+    with pytest.raises(ApproxlabError, match="RGBA pages"):
+        split_sum_shader(ggx_chain_constants(8), layout=exr)
+    dom = Domain([Axis("cos_theta", 3), Axis("roughness", 3)])
+    ds = dom.empty_dataset()
+    ds["scale"] = (dom.names, np.ones((3, 3)))
+    ds["bias"] = (dom.names, np.ones((3, 3)))
+    swapped = write_lut(ds, tmp_path / "t.dds", variables=["scale", "bias"])
+    with pytest.raises(ApproxlabError, match="rows 'roughness'"):
+        split_sum_shader(ggx_chain_constants(8), layout=swapped)
