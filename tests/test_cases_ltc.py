@@ -129,15 +129,14 @@ def test_fit_table_runs_the_published_traversal_on_the_sweep():
 def test_approxlab_choices_beat_the_published_procedure_on_a_coarse_grid():
     published_fit = C.fit_table(C.PUBLISHED, size=8, workers=1)
     ours = C.fit_table(C.VARIANTS["approxlab"], size=8, workers=1)
+    # Judge the fitted shapes with one magnitude (approxlab's 96^2 albedo) for both: the
+    # published 32^2 magnitude's own error moves L3 by more than the shapes differ (docs/ltc.md).
+    mag = ours["magnitude"].values
     errors = C.independent_errors(
-        [(published_fit["M"].values, published_fit["magnitude"].values),
-         (ours["M"].values, ours["magnitude"].values)],
-        samples=2048,
-    )  # fmt: skip
-    assert errors[1].mean() < errors[0].mean()
-    # "No worse" up to the independent estimator's resolution (0.5% relative: two fits at the
-    # same optimum differ by less than that in its noise).
-    assert np.mean(errors[1] <= errors[0] * 1.005) >= 0.95
+        [(published_fit["M"].values, mag), (ours["M"].values, mag)], samples=4096
+    )
+    assert errors["relative"][1].mean() < errors["relative"][0].mean()
+    assert np.mean(C.no_worse(errors, 1)) >= 0.95
 
 
 def hits_quad(quad: np.ndarray, d: np.ndarray) -> np.ndarray:

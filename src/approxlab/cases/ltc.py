@@ -108,6 +108,8 @@ class LTCSettings:
     xtol: float = 0.0  # also stop when the simplex is smaller than this (0: published, off)
     best_point: bool = False  # return the best point seen (published: the last ranking's best)
     multistart: bool = False  # also start from the row's isotropic fit; keep the better
+    polish_samples: int = 0  # > 0: polish on a fixed set of this many^2 samples per proposal
+    polish_step: float = 0.02
 
     def __post_init__(self) -> None:
         owner = "LTCSettings"
@@ -119,6 +121,8 @@ class LTCSettings:
         check_range("step", self.step, 0.0, 10.0, owner=owner, low_open=True)
         check_range("tol", self.tol, 0.0, 1.0, owner=owner)
         check_range("xtol", self.xtol, 0.0, 1.0, owner=owner)
+        check_positive_int("polish_samples", self.polish_samples, owner=owner, minimum=0)
+        check_range("polish_step", self.polish_step, 0.0, 10.0, owner=owner, low_open=True)
         if self.point_set == "resampled" and self.rounds != 1:
             raise ApproxlabError(
                 "The 'rounds' parameter of LTCSettings must be 1 with point_set='resampled' "
@@ -145,17 +149,8 @@ VARIANTS: dict[str, LTCSettings] = {
     "fixed-point-set": replace(PUBLISHED, point_set="fixed", rounds=2),
     "converged-nm": replace(PUBLISHED, tol=1e-8, xtol=1e-6, max_iter=400, best_point=True),
     "multistart": replace(PUBLISHED, multistart=True, best_point=True),
-    "approxlab": replace(
-        PUBLISHED,
-        samples=48,
-        point_set="fixed",
-        rounds=3,
-        tol=1e-9,
-        xtol=1e-6,
-        max_iter=300,
-        best_point=True,
-        multistart=True,
-    ),
+    "polish": replace(PUBLISHED, polish_samples=96),
+    "approxlab": replace(PUBLISHED, multistart=True, best_point=True, polish_samples=96),
 }
 
 
@@ -183,6 +178,11 @@ class LTCCellProblem:
         self.row_starts = {float(k): np.asarray(v, float) for k, v in (row_starts or {}).items()}
         self._u = uniforms(settings.samples, settings.sampling)
         self._base = cosine_directions(self._u)
+        if settings.polish_samples:
+            self._u_polish = uniforms(settings.polish_samples, settings.sampling)
+            self._base_polish = cosine_directions(self._u_polish)
+        else:
+            self._u_polish, self._base_polish = np.empty((0, 2)), np.empty((0, 3))
 
     @property
     def config(self) -> dict[str, Any]:
@@ -199,7 +199,7 @@ class LTCCellProblem:
         return K.fit_cell(
             v[0], v[2], alpha, self._u, self._base, np.asarray(start[:3], float), iso, iso,
             0 if s.point_set == "resampled" else 1, s.rounds, s.step, s.tol, s.max_iter,
-            s.xtol, not s.best_point,
+            s.xtol, not s.best_point, self._u_polish, self._base_polish, s.polish_step,
         )  # fmt: skip
 
     def fit_cell(self, coords: dict[str, float], hint: np.ndarray | None, seed: int) -> CellResult:

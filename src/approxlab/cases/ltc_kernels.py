@@ -350,12 +350,16 @@ def fixed_point_set(m0, magnitude, base, bdirs, bf, bpdf, vx, vz, alpha):
 @njit(cache=True)
 def fit_cell(
     vx, vz, alpha, u_ref, base, start, iso, identity_frame, mode, rounds,
-    step, tol, max_iter, xtol, best_of_last,
+    step, tol, max_iter, xtol, best_of_last, u_polish, base_polish, polish_step,
 ):  # fmt: skip
     """Fit one cell. ``mode`` 0: the published objective (LTC samples follow the parameters);
     1: ``rounds`` fits on a fixed point set drawn from the current LTC, each started from the last.
+    A non-empty ``u_polish`` (with its cosine directions ``base_polish``) then polishes the fit on
+    a larger fixed point set drawn from the fitted LTC and the reference (converged Nelder-Mead
+    from the fit, step ``polish_step``), and takes the magnitude and Fresnel average from that
+    larger reference set; the frame stays the first stage's.
     Returns (x, M, magnitude, fresnel, average_dir, l3, l1, nfev, nit, converged), the errors
-    estimated with the final fit's own sample sets."""
+    estimated with the final stage's sample sets."""
     bdirs, bf, bpdf = brdf_samples(vx, vz, alpha, u_ref)
     magnitude, fresnel, avg = average_terms(vx, vz, bdirs, bf, bpdf)
     zx, zz = (0.0, 1.0) if identity_frame else (avg[0], avg[2])
@@ -377,6 +381,25 @@ def fit_cell(
         )  # fmt: skip
         nfev += ne
         nit += ni
+    if u_polish.shape[0] > 0:
+        base = base_polish
+        bdirs, bf, bpdf = brdf_samples(vx, vz, alpha, u_polish)
+        magnitude, fresnel, _ = average_terms(vx, vz, bdirs, bf, bpdf)
+        m0 = _matrix_of(x, iso, zx, zz)
+        fd, ff, fw = fixed_point_set(m0, magnitude, base, bdirs, bf, bpdf, vx, vz, alpha)
+        xp, _, ne, ni, conv_p = nelder_mead(
+            x, polish_step, 1e-9, 200, 1e-6, False, iso, zx, zz, magnitude, 1,
+            base, bdirs, bf, bpdf, vx, vz, alpha, fd, ff, fw,
+        )  # fmt: skip
+        nfev += ne + 2
+        nit += ni
+        # Keep the polish only where the larger set's own (re-sampled) estimator confirms it:
+        # a fixed set drawn from a poor start (a near-delta lobe) can mislead it.
+        before = error_resampled(m0, magnitude, base, bdirs, bf, bpdf, vx, vz, alpha, 3)
+        mp = _matrix_of(xp, iso, zx, zz)
+        after = error_resampled(mp, magnitude, base, bdirs, bf, bpdf, vx, vz, alpha, 3)
+        if after <= before:
+            x, converged = xp, conv_p
     m = _matrix_of(x, iso, zx, zz)
     l3 = error_resampled(m, magnitude, base, bdirs, bf, bpdf, vx, vz, alpha, 3)
     l1 = error_resampled(m, magnitude, base, bdirs, bf, bpdf, vx, vz, alpha, 1)
