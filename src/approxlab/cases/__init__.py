@@ -1,15 +1,20 @@
-"""Built-in case studies: each a function ``run(out_dir, preset) -> Path`` (its report or summary).
+"""Built-in case studies: each a function ``run(out_dir, preset=..., [config=..., progress=...])``
+returning the path of its report.
 
-A case registers itself under a name; ``approxlab run NAME`` looks it up here.
+A case registers itself under a name; ``approxlab run NAME`` looks it up here, and
+``approxlab run CONFIG.toml`` runs the case whose table the file holds (e.g. ``[ggx-ibl]``).
 """
 
 from __future__ import annotations
 
 import importlib
+import inspect
+import os
+import tomllib
 from collections.abc import Callable
 from pathlib import Path
 
-from ..errors import check_choice
+from ..errors import ApproxlabError, check_choice
 
 PRESETS = ("quick", "full")
 
@@ -17,6 +22,8 @@ CaseRunner = Callable[..., Path]
 
 #: name -> "module:function" (imported lazily, so the CLI starts fast)
 CASES: dict[str, str] = {
+    "ggx-ibl": "approxlab.cases.ggx_ibl:run",
+    "dfg": "approxlab.cases.dfg:run",
     "acquire-preview": "approxlab.cases.acquire_preview:run",
 }
 
@@ -25,3 +32,38 @@ def get_case(name: str) -> CaseRunner:
     check_choice("case", name, sorted(CASES))
     module, func = CASES[name].split(":")
     return getattr(importlib.import_module(module), func)
+
+
+def case_of_config(path: str | os.PathLike[str]) -> str:
+    """The case a TOML config file is for: its one top-level table named after a case."""
+    path = Path(path)
+    if not path.is_file():
+        raise ApproxlabError(f"The config file {str(path)!r} does not exist.")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ApproxlabError(f"The config file {str(path)!r} is not valid TOML: {exc}") from None
+    names = [k for k in data if k in CASES]
+    if len(names) != 1:
+        raise ApproxlabError(
+            f"The config file {str(path)!r} must hold exactly one table named after a case "
+            f"({', '.join(sorted(CASES))}); got {sorted(data)}."
+        )
+    return names[0]
+
+
+def run_case(target: str, out_dir: Path, *, preset: str = "quick", progress=None) -> Path:
+    """Run a case by name, or the case of a config file, into ``out_dir``."""
+    check_choice("preset", preset, PRESETS)
+    is_file = target.endswith(".toml") or Path(target).is_file()
+    name = case_of_config(target) if is_file else target
+    runner = get_case(name)
+    kwargs = {}
+    accepted = inspect.signature(runner).parameters
+    if is_file:
+        if "config" not in accepted:
+            raise ApproxlabError(f"The case {name!r} takes no config file; run it by name.")
+        kwargs["config"] = target
+    if progress is not None and "progress" in accepted:
+        kwargs["progress"] = progress
+    return runner(out_dir, preset=preset, **kwargs)

@@ -1,4 +1,4 @@
-"""``approxlab run NAME --out DIR --preset quick|full``: a built-in case study end to end."""
+"""``approxlab run NAME|CONFIG --out DIR --preset quick|full``: a case study end to end."""
 
 from __future__ import annotations
 
@@ -7,21 +7,32 @@ from typing import Annotated
 
 import typer
 
-from ..cases import PRESETS, get_case
-from ..errors import check_choice
-
 
 def register(app: typer.Typer) -> None:
     @app.command("run")
     def run_cmd(
-        name: Annotated[str, typer.Argument(help="A built-in case (see `approxlab cases`).")],
+        target: Annotated[
+            str, typer.Argument(help="A built-in case (see `approxlab cases`) or a TOML config.")
+        ],
         out: Annotated[Path, typer.Option("--out", help="Output folder.")] = Path("out/run"),
         preset: Annotated[str, typer.Option("--preset", help="quick or full.")] = "quick",
     ) -> None:
-        """Run a case study through the whole cycle and print where its result is."""
-        check_choice("preset", preset, PRESETS)
-        result = get_case(name)(out, preset=preset)
-        typer.echo(f"result: {result}")
+        """Run a case study through the whole cycle and print where its report is."""
+        from ..cases import run_case
+        from .progress import progress_bar
+
+        with progress_bar() as bar:
+            tasks: dict[str, int] = {}
+
+            def progress(label: str, done: int, total: int) -> None:
+                # one bar per fitted variant ("fit combined-free"), one for all of validation
+                key = label if label.startswith("fit") else label.split(" ")[0]
+                if key not in tasks:
+                    tasks[key] = bar.add_task(key, total=total)
+                bar.update(tasks[key], completed=done, total=total, description=label)
+
+            report = run_case(target, out, preset=preset, progress=progress)
+        typer.echo(f"report: {report}")
 
     @app.command("cases")
     def cases_cmd() -> None:

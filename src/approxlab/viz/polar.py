@@ -1,8 +1,8 @@
 """Polar plots of lobes in the plane of incidence (the talk's "look at your data" figure).
 
 The plane of incidence is the xz-plane of the shading frame; a direction at signed angle t from
-the normal is (sin t, 0, cos t), so t > 0 is the reflection side of a view v = (sin theta_v, 0, mu)
-and the view itself sits at t = +theta_v (v points away from the surface, like l).
+the normal is (sin t, 0, cos t). The view v = (sin theta_v, 0, mu) sits at t = +theta_v (v points
+away from the surface, like l), so the mirror direction and the lobe lie at t < 0.
 """
 
 from __future__ import annotations
@@ -48,7 +48,7 @@ def polar_plot(
         ax = fig.add_subplot(projection="polar")
     fig = ax.figure
     ax.set_theta_zero_location("N")  # the normal points up
-    ax.set_theta_direction(-1)  # positive t (reflection side) to the right
+    ax.set_theta_direction(-1)  # positive t (the view's side) to the right
     ax.plot(t, ref / scale, color="black", lw=2.0, label="reference")
     for (label, fn), color in zip(
         (models or {}).items(), plt.get_cmap("tab10").colors, strict=False

@@ -163,6 +163,11 @@ class Report:
         )
         return self
 
+    def require_plotly(self) -> Report:
+        """Embed plotly.js even if no :meth:`plotly` figure is added (for raw scripts)."""
+        self._uses_plotly = True
+        return self
+
     def raw(self, markup: str) -> Report:
         """Trusted HTML produced by approxlab itself (never user text)."""
         self._parts.append(markup)

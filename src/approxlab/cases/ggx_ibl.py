@@ -1,0 +1,389 @@
+"""The main job: the talk's GGX image-based-lighting case study, through the whole cycle.
+
+    acquire (albedo, DFG) -> fit (idea 1: one ASG; idea 2: independent lobes; idea 3: the combined
+    model, equal-energy / free / artifact-free) -> validate (reference vs split-sum vs every fit,
+    on the procedural sky and a real HDR map) -> report (report.html) -> export (LUT + GLSL)
+
+Each step's inputs are hashed; a step whose hash matches a finished step in ``out/cache`` is
+reused, so a second run of an unchanged config does no work, and an interrupted fit resumes from
+its per-cell checkpoint. Every run is recorded in the run store.
+
+A config is TOML (``approxlab run CONFIG.toml``) with a top-level table ``[ggx-ibl]`` whose keys
+override the preset (``preset = "quick"`` or ``"full"``); see :data:`SETTINGS` for the keys.
+Everything is validated before any work starts.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+import tomllib
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import xarray as xr
+
+from ..atomic import write_text
+from ..errors import ApproxlabError, check_choice, check_positive_int, check_range
+from ..provenance import config_hash, package_versions
+
+#: The fitted variants, by the validation method name each one produces.
+MODEL_SECTIONS: dict[str, dict[str, Any]] = {
+    "asg": {"name": "asg"},
+    "multilobe-independent": {"name": "multi-lobe"},
+    "combined-equal-energy": {"name": "combined", "amplitude": "equal-energy"},
+    "combined-free": {"name": "combined", "amplitude": "free"},
+    "combined-artifact-free": {
+        "name": "combined",
+        "amplitude": "equal-energy",
+        "artifact_free": True,
+    },
+}
+
+PRESETS: dict[str, dict[str, Any]] = {
+    "quick": {
+        "grid": 16,
+        "samples": 4096,
+        "lobes": 4,
+        "method": "nelder-mead",
+        "models": list(MODEL_SECTIONS),
+        "environments": ["procedural", "studio"],
+        "roughness": [0.3, 0.6, 0.9],
+        "scenes": ["sphere"],
+        "image_size": 96,
+        "spp": 256,
+        "env_height": 128,
+        "seed": 0,
+        "workers": 0,
+    },
+    "full": {
+        "grid": 64,
+        "samples": 32768,
+        "lobes": 4,
+        "method": "nelder-mead",
+        "models": list(MODEL_SECTIONS),
+        "environments": ["procedural", "studio"],
+        "roughness": [0.3, 0.45, 0.6, 0.8, 0.9],
+        "scenes": ["sphere", "plane"],
+        "image_size": 256,
+        "spp": 1024,
+        "env_height": 512,
+        "seed": 0,
+        "workers": 0,
+    },
+}
+
+#: key -> what it is (the keys a config may set besides ``preset``).
+SETTINGS: dict[str, str] = {
+    "grid": "cells along roughness and along cos_theta of the fitted tables",
+    "samples": "importance-sampled directions per cell in the fitting objective",
+    "lobes": "K, the lobes of the multi-lobe models (1..8)",
+    "method": "the optimizer (a registered method name; the talk used nelder-mead)",
+    "models": f"which variants to fit, a subset of {list(MODEL_SECTIONS)}",
+    "environments": "'procedural', a built-in map name or EXR/HDR file paths",
+    "roughness": "the roughness values rendered in validation, each in [0, 1]",
+    "scenes": "validation scenes: 'sphere' and/or 'plane'",
+    "image_size": "validation image height in pixels",
+    "spp": "samples per pixel of the reference renders",
+    "env_height": "environment maps are box-filtered down to this height (a power of two)",
+    "seed": "the seed of every point set and sampler",
+    "workers": "processes for the fits (0: all cores)",
+}
+
+
+def _check_list(name: str, value: Any) -> list[Any]:
+    if not isinstance(value, list) or not value:
+        raise ApproxlabError(f"The '{name}' parameter must be a non-empty list; got {value!r}.")
+    return value
+
+
+def validate_settings(raw: Mapping[str, Any]) -> dict[str, Any]:
+    """The complete settings of a run: the preset's, overridden by ``raw``; errors name the key."""
+    from ..fitting.optimizers import method_names
+    from ..render.validate import SCENES, load_environment
+
+    raw = dict(raw)
+    preset = check_choice("preset", raw.pop("preset", "quick"), PRESETS)
+    unknown = [k for k in raw if k not in SETTINGS]
+    if unknown:
+        allowed = ", ".join(repr(k) for k in ("preset", *SETTINGS))
+        raise ApproxlabError(f"Unknown key {unknown[0]!r} in [ggx-ibl]; allowed are {allowed}.")
+    s = {**PRESETS[preset], **raw}
+    for key in ("grid", "samples", "image_size", "spp", "env_height"):
+        check_positive_int(key, s[key])
+    check_range("lobes", s["lobes"], 1, 8)
+    check_positive_int("lobes", s["lobes"])
+    check_positive_int("workers", s["workers"], minimum=0)
+    check_positive_int("seed", s["seed"], minimum=0)
+    check_choice("method", s["method"], method_names())
+    for m in _check_list("models", s["models"]):
+        check_choice("models", m, MODEL_SECTIONS)
+    for r in _check_list("roughness", s["roughness"]):
+        check_range("roughness", r, 0.0, 1.0)
+    for sc in _check_list("scenes", s["scenes"]):
+        check_choice("scenes", sc, SCENES)
+    for env in _check_list("environments", s["environments"]):
+        # loads (and so checks) every map now, before any work; tiny maps stay cheap
+        load_environment(env, height=s["env_height"])
+    return {"preset": preset, **s}
+
+
+def load_settings(source: str | os.PathLike[str]) -> dict[str, Any]:
+    """Settings from a preset name ('quick', 'full') or a TOML file with a [ggx-ibl] table."""
+    if str(source) in PRESETS:
+        return validate_settings({"preset": str(source)})
+    path = Path(source)
+    if not path.is_file():
+        raise ApproxlabError(f"The config file {str(path)!r} does not exist.")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ApproxlabError(f"The config file {str(path)!r} is not valid TOML: {exc}") from None
+    unknown = [k for k in data if k != "ggx-ibl"]
+    if unknown:
+        raise ApproxlabError(
+            f"Unknown key {unknown[0]!r} in {path.name}; the file holds one table, [ggx-ibl]."
+        )
+    return validate_settings(data.get("ggx-ibl", {}))
+
+
+def fit_config(settings: Mapping[str, Any], variant: str) -> dict[str, Any]:
+    """The ``approxlab fit`` config of one variant (validated by fitting.config)."""
+    from ..fitting.config import validate_config
+
+    model = dict(MODEL_SECTIONS[variant])
+    if model["name"] in ("multi-lobe", "combined"):
+        model["lobes"] = settings["lobes"]
+    # The independent lobes have 4K parameters: the simplex method is hopeless there, so that
+    # variant always uses L-BFGS-B with the models' exact gradients.
+    method = "lbfgsb" if variant == "multilobe-independent" else settings["method"]
+    return validate_config(
+        {
+            "seed": settings["seed"],
+            "domain": {
+                "roughness": {"size": settings["grid"]},
+                "cos_theta": {"size": settings["grid"]},
+            },
+            "model": model,
+            "objective": {"samples": settings["samples"]},
+            "optimizer": {"method": method},
+            "starts": {"continuation": "cos_theta", "direction": "descending"},
+        }
+    )
+
+
+@dataclass
+class Step:
+    """A cached step: ``out/cache/<name>-<hash>/`` holds its outputs and a ``done.json``."""
+
+    name: str
+    key: dict[str, Any]
+    root: Path
+
+    @property
+    def hash(self) -> str:
+        return config_hash({"step": self.name, **self.key})
+
+    @property
+    def folder(self) -> Path:
+        return self.root / "cache" / f"{self.name}-{self.hash}"
+
+    @property
+    def done(self) -> bool:
+        return (self.folder / "done.json").is_file()
+
+    def finish(self, summary: Mapping[str, Any]) -> None:
+        write_text(self.folder / "done.json", json.dumps({"hash": self.hash, **summary}))
+
+    def summary(self) -> dict[str, Any]:
+        return json.loads((self.folder / "done.json").read_text())
+
+
+Progress = Callable[[str, int, int], None]
+
+
+def with_albedo(table: xr.Dataset, *, samples: int, seed: int) -> xr.Dataset:
+    """Add ``albedo`` = E(mu, alpha) per cell: the equal-energy shaders scale their lobes to it
+    (render/lobe_shaders.py), and the other variants' LUTs carry it for comparison."""
+    from ..references.ggx import alpha_from_roughness
+    from ..references.integrals import albedo
+
+    r, mu = xr.broadcast(table["roughness"], table["cos_theta"])
+    e = albedo(mu.values, alpha_from_roughness(r.values), samples=samples, seed=seed)
+    out = table.copy()
+    out["albedo"] = (("roughness", "cos_theta"), e)
+    out["albedo"].attrs["long_name"] = "GGX directional albedo E(mu, alpha), F = 1"
+    return out
+
+
+def _fit(settings: Mapping[str, Any], variant: str, root: Path, progress: Progress | None):
+    from ..fitting.config import build_job
+    from ..fitting.executors import make_executor
+    from ..fitting.sweep import sweep
+    from ..fitting.table import read_table, write_table
+
+    config = fit_config(settings, variant)
+    step = Step(f"fit-{variant}", {"config": config}, root)
+    table_path = step.folder / "table.nc"
+    if step.done:
+        return read_table(table_path), True
+    job = build_job(config)
+    workers = settings["workers"] or None
+
+    def report(done: int, total: int) -> None:
+        if progress is not None:
+            progress(f"fit {variant}", done, total)
+
+    with make_executor(workers) as executor:
+        table = sweep(
+            job.problem,
+            job.domain,
+            seed=job.seed,
+            executor=executor,
+            continuation=job.continuation,
+            direction=job.direction,
+            checkpoint=step.folder / "checkpoint",
+            resume=True,
+            progress=report,
+            config=job.config,
+        )
+    table = with_albedo(table, samples=settings["samples"], seed=settings["seed"])
+    write_table(table, table_path)
+    step.finish({"median_error": float(table["error"].median())})
+    return table, False
+
+
+def run(
+    out_dir: str | os.PathLike[str],
+    preset: str = "quick",
+    *,
+    config: str | None = None,
+    progress: Progress | None = None,
+) -> Path:
+    """Run the case study into ``out_dir`` and return the path of ``report.html``."""
+    from ..fitting.table import write_table
+    from ..render.validate import validate, write_metrics
+    from ..store import RunStore
+    from .ggx_ibl_report import write_report
+
+    settings = load_settings(config) if config is not None else load_settings(preset)
+    root = Path(out_dir)
+    timings: dict[str, float] = {}
+    reused: dict[str, bool] = {}
+    store = RunStore()
+    with store.run("ggx-ibl", settings, seed=settings["seed"]) as handle:
+        tables: dict[str, xr.Dataset] = {}
+        for variant in settings["models"]:
+            t0 = time.perf_counter()
+            tables[variant], reused[f"fit {variant}"] = _fit(settings, variant, root, progress)
+            timings[f"fit {variant}"] = time.perf_counter() - t0
+            write_table(tables[variant], root / "tables" / f"{variant}.nc")
+        vstep = Step(
+            "validate",
+            {
+                "tables": {v: t.attrs["config_hash"] for v, t in tables.items()},
+                **{
+                    k: settings[k]
+                    for k in (
+                        "environments",
+                        "roughness",
+                        "scenes",
+                        "image_size",
+                        "spp",
+                        "env_height",
+                        "seed",
+                    )
+                },
+            },
+            root,
+        )
+        t0 = time.perf_counter()
+        if vstep.done:
+            records = json.loads((vstep.folder / "metrics.json").read_text())
+            reused["validate"] = True
+        else:
+            total = (
+                len(settings["environments"]) * len(settings["scenes"]) * len(settings["roughness"])
+            )
+            count = [0]
+
+            def vprogress(label: str) -> None:
+                if progress is not None:
+                    progress(f"validate {label}", count[0], total)
+                count[0] += 1
+
+            result = validate(
+                list(tables.values()),
+                settings["environments"],
+                settings["roughness"],
+                vstep.folder / "images",
+                scenes=settings["scenes"],
+                size=settings["image_size"],
+                spp=settings["spp"],
+                env_height=settings["env_height"],
+                seed=settings["seed"],
+                progress=vprogress,
+            )
+            records = json.loads(json.dumps(result.records))
+            write_metrics(vstep.folder / "metrics.json", records)
+            vstep.finish({"records": len(records)})
+            reused["validate"] = False
+        timings["validate"] = time.perf_counter() - t0
+        write_metrics(root / "metrics.json", records)
+        t0 = time.perf_counter()
+        exports = export_tables(tables, root / "export")
+        timings["export"] = time.perf_counter() - t0
+        report = write_report(
+            root / "report.html",
+            settings=settings,
+            settings_hash=config_hash(settings),
+            tables=tables,
+            records=records,
+            images=vstep.folder / "images",
+            exports=exports,
+            timings=timings,
+            reused=reused,
+            versions=package_versions(),
+            run_id=handle.id,
+        )
+        handle.metrics = summary_metrics(tables, records)
+        handle.artifacts = {
+            "report": str(report),
+            **{f"table:{v}": str(root / "tables" / f"{v}.nc") for v in tables},
+        }
+    return report
+
+
+def export_tables(tables: Mapping[str, xr.Dataset], folder: Path) -> dict[str, str]:
+    """Each fitted table as an EXR LUT with its layout sidecar (the engine-facing files)."""
+    from ..export.luts import write_lut
+    from ..fitting.table import param_names_of
+
+    out = {}
+    for variant, table in tables.items():
+        names = [*param_names_of(table), "error"]
+        path = folder / f"{variant}.exr"
+        write_lut(table, path, variables=names, name=variant.replace("-", "_"))
+        out[f"{variant} LUT (EXR)"] = str(path)
+    return out
+
+
+def summary_metrics(tables: Mapping[str, xr.Dataset], records: list[dict[str, Any]]) -> dict:
+    """The run store's metrics: per-variant fit error and per-method FLIP by band."""
+    import numpy as np
+
+    out: dict[str, float] = {}
+    for variant, table in tables.items():
+        err = table["error"].values
+        out[f"fit.{variant}.median_error"] = float(np.median(err))
+        out[f"fit.{variant}.p95_error"] = float(np.quantile(err, 0.95))
+    flips: dict[tuple[str, str], list[float]] = {}
+    for r in records:
+        if r["metric"] == "flip" and isinstance(r["value"], float):
+            flips.setdefault((r["method"], r["band"]), []).append(r["value"])
+    for (method, band), values in flips.items():
+        out[f"flip.{method}.{band}"] = float(np.exp(np.mean(np.log(np.maximum(values, 1e-9)))))
+    return out
