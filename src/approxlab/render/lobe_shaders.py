@@ -282,6 +282,8 @@ def model_of_config(config: Any) -> Any:
 
     if isinstance(config, str):
         config = json.loads(config)
+    if "problem" in config:  # a sweep's table: its config wraps the fit config
+        config = config["problem"]
     section = dict(config.get("model", config))
     name = section.get("name")
     if name == "asg" and len(section) == 1:
