@@ -167,6 +167,11 @@ class AnisotropicSphericalGaussian:
     name = "AnisotropicSphericalGaussian"
     param_names = ("angle", "elevation", "twist", "bandwidth_x", "bandwidth_y", "amplitude")
 
+    @property
+    def config(self) -> dict[str, object]:
+        """The constructor settings (none: the ASG has no settings)."""
+        return {}
+
     def _unpack(self, params: np.ndarray) -> tuple[np.ndarray, float, float, float]:
         p = check_params(self.name, self.param_names, params)
         for i in (3, 4):

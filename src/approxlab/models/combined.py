@@ -102,6 +102,16 @@ class CombinedMultiLobe(SGMixture):
             f"artifact_free={self.artifact_free}, albedo={self.albedo!r})"
         )
 
+    @property
+    def config(self) -> dict[str, object]:
+        """The constructor settings, without ``albedo``: that is a per-cell value (the fit binds
+        each cell's albedo through :meth:`with_albedo`), not a setting of the model."""
+        return {
+            "lobes": self.count,
+            "amplitude": self.amplitude,
+            "artifact_free": self.artifact_free,
+        }
+
     def with_albedo(self, albedo: float) -> CombinedMultiLobe:
         """The same model with the target albedo of another cell (equal-energy only)."""
         return CombinedMultiLobe(
@@ -124,31 +134,31 @@ class CombinedMultiLobe(SGMixture):
         """Validated parameter values, with spread resolved and the missing ones at their
         implied values (spread 0 and width inf for K = 1; width inf for K = 2)."""
         owner = self.name
-        sharpness = float(
-            check_range(
-                "sharpness",
-                p[self._index["sharpness"]],
-                0.0,
-                np.inf,
-                owner=owner,
-                low_open=True,
-                high_open=True,
-            )
-        )
+
+        def checked(name: str, value: float, high: float, low_open: bool, high_open: bool):
+            # plain float comparisons first: this runs at every objective evaluation, and
+            # check_range (numpy on scalars) costs more than the rest of the lobe set-up
+            low_ok = value > 0.0 if low_open else value >= 0.0
+            high_ok = value < high if high_open else value <= high
+            if not (low_ok and high_ok and np.isfinite(value)):
+                check_range(name, value, 0.0, high, owner=owner, low_open=low_open,
+                            high_open=high_open)  # fmt: skip
+            return value
+
+        sharpness = checked("sharpness", float(p[self._index["sharpness"]]), np.inf, True, True)
         if self.artifact_free:
-            fraction = self._get(p, "spread_fraction", 0.0)
-            check_range("spread_fraction", fraction, 0.0, 1.0, owner=owner)
+            fraction = checked("spread_fraction", self._get(p, "spread_fraction", 0.0), 1.0, False,
+                               False)  # fmt: skip
             spread = fraction * float(lobe_width(sharpness))
         else:
             fraction = np.nan
-            spread = self._get(p, "spread", 0.0)
-            check_range("spread", spread, 0.0, np.inf, owner=owner, high_open=True)
+            spread = checked("spread", self._get(p, "spread", 0.0), np.inf, False, True)
         width = self._get(p, "width", np.inf)
         if self.count >= 3:
-            check_range("width", width, 0.0, np.inf, owner=owner, low_open=True, high_open=True)
+            checked("width", width, np.inf, True, True)
         peak = self._get(p, "peak", np.nan)
         if self.amplitude == "free":
-            check_range("peak", peak, 0.0, np.inf, owner=owner, high_open=True)
+            checked("peak", peak, np.inf, False, True)
         return {
             "base": float(p[0]),
             "spread": spread,

@@ -44,6 +44,10 @@ class IndependentMultiLobe(SGMixture):
     def __repr__(self) -> str:
         return f"IndependentMultiLobe(lobes={self.count})"
 
+    @property
+    def config(self) -> dict[str, object]:
+        return {"lobes": self.count}
+
     def lobes(self, params: np.ndarray) -> Lobes:
         p = np.asarray(params).reshape(self.count, 4)
         axes, _ = axis_from_angles(p[:, 0], p[:, 1])

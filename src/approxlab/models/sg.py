@@ -195,6 +195,12 @@ def _grad_kernel(d, mu, lam, amp, dmu, dlam, damp, val, jac):  # pragma: no cove
         val[n] = acc
 
 
+def _chain(grads: Lobes, jacobian: LobesJacobian) -> np.ndarray:
+    """d/d params of a function of the lobes, from its derivatives w.r.t. each lobe's data."""
+    dmu, dlam, damp = jacobian
+    return np.einsum("ki,kip->p", grads.axes, dmu) + grads.sharpness @ dlam + grads.amplitude @ damp
+
+
 def sample_sg_local(sharpness: np.ndarray, u: np.ndarray) -> np.ndarray:
     """Directions about +z distributed as exp(sharpness (z - 1)) (exact inverse CDF)."""
     s = -np.log1p(u[..., 0] * np.expm1(-2.0 * sharpness)) / sharpness  # 1 - cos(theta)
@@ -202,6 +208,54 @@ def sample_sg_local(sharpness: np.ndarray, u: np.ndarray) -> np.ndarray:
     sin_t = np.sqrt(s * (2.0 - s))
     phi = 2.0 * np.pi * u[..., 1]
     return np.stack([sin_t * np.cos(phi), sin_t * np.sin(phi), 1.0 - s], -1)
+
+
+class WeightedDirections:
+    """Fixed directions l_n with weights c_n, prepared for sums S = sum_n c_n g(l_n) of SG lobes.
+
+    S is the cross term int f g of a closed-form L2 objective (c_n = w_n f_n on a fixed point
+    set), evaluated many times for one point set. Directions with c_n = 0 are dropped, and the
+    moments m_n = c_n (1, l_n) are stored so that, with E_kn = exp(lambda_k (mu_k . l_n - 1)),
+    one product M = E m (K x 4) gives S = sum_k a_k M_k0 and every derivative:
+        dS/da_k = M_k0,  dS/dlambda_k = a_k (mu_k . M_k,1: - M_k0),  dS/dmu_k = a_k lambda_k M_k,1:.
+    numpy's vectorized exp (SIMD) is ~6x faster than a scalar exp in a numba loop here, so the
+    lobe-major (K, N) layout is evaluated with whole-array operations.
+    """
+
+    def __init__(self, dirs: np.ndarray, weights: np.ndarray) -> None:
+        d = np.asarray(dirs, dtype=np.float64).reshape(-1, 3)
+        c = np.asarray(weights, dtype=np.float64).ravel()
+        if c.shape[0] != d.shape[0]:
+            raise ApproxlabError(
+                f"The 'weights' parameter of WeightedDirections must have one entry per "
+                f"direction ({d.shape[0]}); got {c.shape[0]}."
+            )
+        keep = c != 0.0
+        d, c = d[keep], c[keep]
+        self.dirs_t = np.ascontiguousarray(d.T)  # (3, N)
+        self.moments = np.ascontiguousarray(np.column_stack([c, c[:, None] * d]))  # (N, 4)
+        self._buffer = np.empty((0, d.shape[0]))
+
+    def _exps(self, lobes: Lobes) -> np.ndarray:
+        mu, lam, _ = lobes
+        k = lam.shape[0]
+        if self._buffer.shape[0] != k:
+            self._buffer = np.empty((k, self.dirs_t.shape[1]))
+        e = np.matmul(mu * lam[:, None], self.dirs_t, out=self._buffer)
+        e -= lam[:, None]
+        return np.exp(e, out=e)  # exponent <= 0 (mu . l <= 1): no overflow
+
+    def total(self, lobes: Lobes) -> float:
+        """S = sum_n c_n sum_k a_k exp(lambda_k (mu_k . l_n - 1))."""
+        return float(lobes.amplitude @ (self._exps(lobes) @ self.moments[:, 0]))
+
+    def total_grad(self, lobes: Lobes) -> tuple[float, Lobes]:
+        """S and its derivatives w.r.t. each lobe's axis (K, 3), sharpness and amplitude."""
+        mu, lam, amp = lobes
+        m = self._exps(lobes) @ self.moments  # (K, 4)
+        m0, m1 = m[:, 0], m[:, 1:]
+        g_lam = amp * (np.einsum("ki,ki->k", mu, m1) - m0)
+        return float(amp @ m0), Lobes(amp[:, None] * lam[:, None] * m1, g_lam, m0)
 
 
 class SGMixture:
@@ -219,6 +273,12 @@ class SGMixture:
 
     def lobes_jacobian(self, params: np.ndarray) -> tuple[Lobes, LobesJacobian]:  # pragma: no cover
         raise NotImplementedError
+
+    @property
+    def config(self) -> dict[str, object]:
+        """The constructor settings that decide the model (what a sweep's config hash records);
+        none for a model without settings."""
+        return {}
 
     def _params(self, params: np.ndarray) -> np.ndarray:
         return check_params(self.name, self.param_names, params)
@@ -276,9 +336,25 @@ class SGMixture:
 
     def integral_squared_grad(self, params: np.ndarray) -> np.ndarray:
         """Gradient of :meth:`integral_squared` w.r.t. params, (P,)."""
-        lobes, (dmu, dlam, damp) = self.lobes_jacobian(self._params(params))
-        _, (g_mu, g_lam, g_amp) = sg_gram(lobes)
-        return np.einsum("ki,kip->p", g_mu, dmu) + g_lam @ dlam + g_amp @ damp
+        lobes, jacobian = self.lobes_jacobian(self._params(params))
+        return _chain(sg_gram(lobes)[1], jacobian)
+
+    @staticmethod
+    def prepare_weighted(dirs: np.ndarray, weights: np.ndarray) -> WeightedDirections:
+        """Fixed directions and weights for :meth:`weighted_sum` (built once per point set)."""
+        return WeightedDirections(dirs, weights)
+
+    def weighted_sum(self, params: np.ndarray, prepared: WeightedDirections) -> float:
+        """sum_n c_n g(l_n) over the prepared directions (the cross term of an L2 objective)."""
+        return prepared.total(self.lobes(self._params(params)))
+
+    def weighted_sum_grad(
+        self, params: np.ndarray, prepared: WeightedDirections
+    ) -> tuple[float, np.ndarray]:
+        """:meth:`weighted_sum` and its gradient w.r.t. params, (P,)."""
+        lobes, jacobian = self.lobes_jacobian(self._params(params))
+        total, grads = prepared.total_grad(lobes)
+        return total, _chain(grads, jacobian)
 
     def sample(self, params: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Directions (..., 3) from u (..., 2): pick a lobe by its integral, then invert its CDF."""

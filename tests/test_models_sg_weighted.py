@@ -1,0 +1,55 @@
+"""The prepared cross term sum_n c_n g(l_n) of SG mixtures (models.sg.WeightedDirections) against
+the plain model evaluation, and the lobe models' ``config``."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from approxlab.errors import ApproxlabError
+from approxlab.models import (
+    AnisotropicSphericalGaussian,
+    CombinedMultiLobe,
+    IndependentMultiLobe,
+    SphericalGaussian,
+)
+from approxlab.sphere import sobol_directions
+
+MODELS = [
+    (SphericalGaussian(), np.array([0.4, 0.1, 40.0, 2.0])),
+    (IndependentMultiLobe(2), np.array([0.4, 0.1, 40.0, 2.0, -0.2, 0.0, 5.0, 0.5])),
+    (CombinedMultiLobe(4, amplitude="free"), np.array([0.3, 0.1, 60.0, 1.5, 1.2])),
+    (CombinedMultiLobe(3, albedo=0.8, artifact_free=True), np.array([0.3, 0.7, 60.0, 1.2])),
+]
+
+
+@pytest.mark.parametrize(("model", "x"), MODELS, ids=lambda m: repr(m)[:40])
+def test_weighted_sum_and_gradient_equal_the_evaluated_sum(model, x):
+    dirs = sobol_directions(512, seed=3)
+    c = np.random.default_rng(0).random(512)
+    c[::7] = 0.0  # dropped by the preparation, which must not change the sum
+    prepared = model.prepare_weighted(dirs, c)
+    g, jac = model.eval_grad(x, dirs)
+    # the same sums in another order (a matrix product vs the numba kernel): equal to rounding
+    assert model.weighted_sum(x, prepared) == pytest.approx(c @ g, rel=1e-12)
+    total, grad = model.weighted_sum_grad(x, prepared)
+    assert total == pytest.approx(c @ g, rel=1e-12)
+    np.testing.assert_allclose(grad, c @ jac, rtol=1e-10, atol=1e-12 * np.abs(c @ jac).max())
+
+
+def test_weighted_directions_check_their_weights():
+    with pytest.raises(ApproxlabError, match="must have one entry per direction \\(4\\); got 3"):
+        SphericalGaussian.prepare_weighted(sobol_directions(4, seed=0), np.ones(3))
+
+
+def test_models_report_their_settings_as_config():
+    assert SphericalGaussian().config == {}
+    assert AnisotropicSphericalGaussian().config == {}
+    assert IndependentMultiLobe(3).config == {"lobes": 3}
+    combined = CombinedMultiLobe(5, amplitude="equal-energy", artifact_free=True)
+    expected = {"lobes": 5, "amplitude": "equal-energy", "artifact_free": True}
+    assert combined.config == expected
+    # the per-cell albedo is not a setting: every cell's model has the same config
+    assert combined.with_albedo(0.3).config == expected
+    # and the config rebuilds the model
+    assert CombinedMultiLobe(**expected).param_names == combined.param_names
