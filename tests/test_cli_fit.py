@@ -7,7 +7,7 @@ import xarray as xr
 from approxlab.cli import main
 from approxlab.fitting.config import build_job, load_config
 from approxlab.fitting.executors import LocalExecutor
-from approxlab.fitting.sweep import sweep
+from approxlab.fitting.sweep import cell_seed, sweep
 from approxlab.fitting.table import read_table
 from approxlab.store import RunStore, file_sha256
 
@@ -151,3 +151,24 @@ def test_missing_file_and_bad_options_exit_2(tmp_path, tiny, capsys):
     assert code == 2 and "The 'workers' parameter must be an integer >= 1; got 0." in err
     code, _, err = cli(capsys, "fit", tiny, "--out", tmp_path / "o", "--scheduler", "host:1")
     assert code == 2 and "must look like 'tcp://HOST:PORT'" in err
+
+
+def test_equal_energy_combined_fit_runs_and_conserves_each_cells_albedo(tmp_path, capsys):
+    # The equal-energy variant binds each cell's albedo (LobeFitProblem.cell_model): the fitted
+    # model's closed-form integral equals the point set's albedo estimate, to rounding.
+    config = tmp_path / "ee.toml"
+    config.write_text(
+        TINY.replace('name = "sg"', 'name = "combined"\nlobes = 2\namplitude = "equal-energy"')
+    )
+    out, store = tmp_path / "o", tmp_path / "runs.sqlite"
+    code, _, err = cli(capsys, "fit", config, "--out", out, "--workers", "1", "--store", store)
+    assert code == 0, err
+    table = read_table(out / "table.nc")
+    assert list(table.data_vars)[:3] == ["base", "spread", "sharpness"]
+    job = build_job(load_config(config))
+    for index, coords in job.domain.cells():
+        seed = cell_seed(job.seed, int(np.ravel_multi_index(index, job.domain.shape)))
+        objective = job.problem.objective(coords, seed)
+        x = np.array([float(table[n][index]) for n in job.problem.param_names])
+        assert objective.model.integral(x) == pytest.approx(objective.points.f1, rel=1e-12)
+    assert np.all(table.error.values < 0.6)

@@ -127,10 +127,6 @@ def test_unknown_keys_are_errors_naming_the_key(cfg, message):
             with_("model", name="ltc"),
             "The 'model.name' parameter must be one of 'sg', 'asg', 'multi-lobe'",
         ),
-        (
-            with_("model", name="combined"),
-            "The 'model.amplitude' = 'equal-energy' of model 'combined' needs a per-cell albedo",
-        ),
         (with_("reference", g2="smith"), "The 'reference.g2' parameter must be one of"),
         (with_("optimizer", method="newton"), "The 'optimizer.method' parameter must be one of"),
     ],
@@ -223,3 +219,13 @@ direction = "descending"
     plan = problem.starts
     assert (plan.guess, plan.scan, plan.scan_candidates, plan.continuation) == (True, 2, 8, True)
     assert set(job.problem_config) == {"reference", "model", "objective", "optimizer", "starts"}
+
+
+def test_equal_energy_combined_config_builds_a_problem_that_binds_each_cells_albedo():
+    # Equal-energy models solve their amplitude from the cell's albedo; the lobe fit binds it
+    # per cell (LobeFitProblem.cell_model), so the config accepts them.
+    job = build_job(validate_config(with_("model", name="combined", lobes=3)))
+    assert job.problem.model.amplitude == "equal-energy" and job.problem.model.albedo is None
+    assert job.problem.param_names == ("base", "spread", "sharpness", "width")
+    cell = job.problem.cell_model(0.75)
+    assert cell.albedo == 0.75 and cell.config == job.problem.model.config

@@ -251,16 +251,9 @@ def _check_model(data: Any) -> dict[str, Any]:
                 f"Unknown key {key!r} in [model] for model '{name}'; allowed are {allowed}."
             )
     settings = {**defaults, **{k: v for k, v in data.items() if k != "name"}}
-    model = make_model({"name": name, **settings})  # the model's own checks, now, not in a worker
-    if getattr(model, "amplitude", None) == "equal-energy":
-        # The equal-energy variant solves its amplitude from each cell's albedo
-        # (model.with_albedo(E)); LobeFitProblem builds one model for all cells and does not
-        # rebind it per cell, so every fit would fail in the workers. Refuse it here instead.
-        raise ApproxlabError(
-            f"The 'model.amplitude' = 'equal-energy' of model '{name}' needs a per-cell albedo, "
-            "which the lobe fit does not supply; use amplitude = 'free' (optionally with "
-            "objective.albedo_constraint = true)."
-        )
+    # The model's own checks, now, not in a worker. Equal-energy combined models are fine: the
+    # lobe fit binds each cell's albedo (LobeFitProblem.cell_model -> model.with_albedo(E)).
+    make_model({"name": name, **settings})
     return {"name": name, **settings}
 
 

@@ -216,6 +216,24 @@ class LobeObjective(Objective):
             self.has_gradient = self.has_gradient and hasattr(model, "integral_squared_grad")
         self.has_residuals = self.power == 2 and not self.closed_form
         self.has_residual_jacobian = self.has_residuals and self.has_gradient
+        # The closed form's cross term int f g = sum w f g only: a model that can prepare the
+        # fixed point set for it (SG mixtures, one matrix product for value and gradient) does.
+        self._prepared = None
+        self._f2 = f2
+        if self.closed_form and hasattr(model, "prepare_weighted"):
+            self._prepared = model.prepare_weighted(points.dirs, points.weights * points.f)
+        self.has_gradient = self.has_gradient or (
+            self._prepared is not None
+            and hasattr(model, "weighted_sum_grad")
+            and hasattr(model, "integral_squared_grad")
+        )
+
+    def _cross(self, x: np.ndarray) -> float:
+        """int f g = sum_i w_i f_i g(l_i) on the fixed point set (closed-form path)."""
+        if self._prepared is not None:
+            return float(self.model.weighted_sum(x, self._prepared))
+        p = self.points
+        return float((p.weights * p.f) @ np.asarray(self.model.eval(x, p.dirs), dtype=np.float64))
 
     def _quadrature(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(dirs, f, w) used at x: the fixed set, extended by model samples when re-sampling."""
@@ -230,13 +248,11 @@ class LobeObjective(Objective):
 
     def value(self, x: np.ndarray) -> float:
         x = np.asarray(x, dtype=np.float64)
-        dirs, f, w = self._quadrature(x)
-        g = np.asarray(self.model.eval(x, dirs), dtype=np.float64)
-        if self.closed_form:
-            total = (
-                self.points.f2 - 2.0 * float(w @ (f * g)) + float(self.model.integral_squared(x))
-            )
+        if self.closed_form:  # never with model re-sampling: the point set is the fixed one
+            total = self._f2 - 2.0 * self._cross(x) + float(self.model.integral_squared(x))
         else:
+            dirs, f, w = self._quadrature(x)
+            g = np.asarray(self.model.eval(x, dirs), dtype=np.float64)
             d = np.abs(g - f)
             total = float(w @ (d if self.power == 1 else d**self.power))
         return self.scale * total
@@ -246,6 +262,11 @@ class LobeObjective(Objective):
             return super().value_and_grad(x)
         x = np.asarray(x, dtype=np.float64)
         p = self.points
+        if self._prepared is not None:
+            cross, dcross = self.model.weighted_sum_grad(x, self._prepared)
+            value = self._f2 - 2.0 * cross + float(self.model.integral_squared(x))
+            grad = -2.0 * np.asarray(dcross) + self.model.integral_squared_grad(x)
+            return self.scale * value, self.scale * np.asarray(grad, dtype=np.float64)
         g, jac = self.model.eval_grad(x, p.dirs)
         if self.closed_form:
             value = (

@@ -7,6 +7,7 @@ built inside ``fit_cell``) and follow the cell-problem contract: ``param_names``
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -20,7 +21,10 @@ from .objectives import NORMS, LobeObjective, PointSet, ResidualObjective
 from .optimizers import method_info, method_options
 from .parameters import Parameters
 from .result import CellResult
+from .scaling import ScaledObjective, jacobian_scale, scale_constraint, scale_parameters
 from .starts import StartPlan, fit_from_starts
+
+SCALINGS = ("jacobian", "none")
 
 
 class GGXLobe:
@@ -51,6 +55,11 @@ class LobeFitProblem:
     repeats bit for bit. ``albedo_constraint`` adds "the model's integral equals the lobe's albedo"
     (estimated on the point set); methods without native constraints eliminate ``solve_for``
     (affine: an amplitude). The reported error is the relative L2 error sqrt(int (f-g)^2 / int f^2).
+
+    ``scaling="jacobian"`` (default) optimizes z = x / s with the Gauss-Newton scale s of the
+    model at the cell's guess (see fitting.scaling; its one model Jacobian counts in nfev); the
+    table still holds x. It needs the model's ``eval_grad``; without one, or with "none", the
+    optimizer sees x itself.
     """
 
     def __init__(
@@ -69,6 +78,7 @@ class LobeFitProblem:
         g2: str = "height-correlated",
         albedo_constraint: bool = False,
         solve_for: str | None = None,
+        scaling: str = "jacobian",
     ) -> None:
         self.model = model
         self.param_names = tuple(model.param_names)
@@ -87,6 +97,7 @@ class LobeFitProblem:
         self.g2 = check_choice("g2", g2, ("height-correlated", "separable"), owner="LobeFitProblem")
         self.albedo_constraint = bool(albedo_constraint)
         self.solve_for = solve_for
+        self.scaling = check_choice("scaling", scaling, SCALINGS, owner="LobeFitProblem")
 
     @property
     def config(self) -> dict[str, Any]:
@@ -108,6 +119,7 @@ class LobeFitProblem:
             "g2": self.g2,
             "albedo_constraint": self.albedo_constraint,
             "solve_for": self.solve_for,
+            "scaling": self.scaling,
         }
 
     def _cell(self, coords: Mapping[str, float]) -> tuple[float, float]:
@@ -157,26 +169,40 @@ class LobeFitProblem:
         if albedo > 0:
             context["albedo"] = albedo
         guess = np.asarray(model.guess(**context), dtype=np.float64)
-        parameters = Parameters.from_values(
-            self.param_names, guess, model.default_bounds(**context)
-        )
+        bounds = model.default_bounds(**context)
+        parameters = Parameters.from_values(self.param_names, guess, bounds)
         constraints = ()
         if self.albedo_constraint:
             constraints = (
                 integral_constraint(model, albedo, solve_for=self.solve_for, affine=True),
             )
-        starts, spent = self.starts.starts(objective, parameters, guess=guess, hint=hint, seed=seed)
+        scale, spent = np.ones(guess.size), 0
+        if self.scaling == "jacobian" and hasattr(model, "eval_grad"):
+            points = objective.points
+            scale = jacobian_scale(model, guess, points.dirs, points.weights, bounds)
+            spent = 1  # the model Jacobian at the guess
+        lower, upper = (np.array(b, dtype=np.float64) for b in zip(*bounds, strict=True))
+        scaled = ScaledObjective(objective, scale, lower, upper)
+        internal = scale_parameters(parameters, scale)
+        starts, scanned = self.starts.starts(
+            scaled,
+            internal,
+            guess=guess / scale,
+            hint=None if hint is None else np.asarray(hint, dtype=np.float64) / scale,
+            seed=seed,
+        )
         best, results = fit_from_starts(
-            objective,
-            parameters,
+            scaled,
+            internal,
             starts,
             self.method,
             options=self.options,
             seed=seed,
             max_nfev=self.max_nfev,
-            constraints=constraints,
-            extra_nfev=spent,
+            constraints=tuple(scale_constraint(c, scale) for c in constraints),
+            extra_nfev=spent + scanned,
         )
+        best = replace(best, x=scaled.x(best.x))
         return CellResult.from_fit(
             best, objective.relative_l2(best.x), starts=tuple(r.start for r in results)
         )
