@@ -144,3 +144,18 @@ def test_split_sum_gl_matches_software(gl, env, tmp_path, direction):
     sw = shade_split_sum(scene, chain, direction=direction, table=dfg)
     rel = _compare(img, sw, scene.mask)
     assert rel.max() < 1e-4
+
+
+def test_asg_hardware_filtering_white_furnace(gl):
+    # A constant latlong mipmaps to the constant, so whatever the footprint the hardware path
+    # returns the ASG's exact integral: checks the frames, integrals and texture plumbing.
+    from approxlab.export.aniso import shade_asg_hardware
+    from approxlab.models import AnisotropicSphericalGaussian
+    from approxlab.render.envmap import EnvMap
+
+    table = guess_table(AnisotropicSphericalGaussian(), ibl_domain(3, 4), samples=64)
+    scene = sphere_scene(24, 0.5)
+    img = shade_asg_hardware(gl, scene, EnvMap.constant(1.0, 32), table, max_anisotropy=1.0)
+    m = scene.mask
+    want = [table.model.integral(v) for v in table.lookup(0.5, scene.mu[m])]
+    np.testing.assert_allclose(img[m][:, 0], want, rtol=1e-5)  # float32 texture and maths
