@@ -205,21 +205,33 @@ class Step:
 Progress = Callable[[str, int, int], None]
 
 
-def with_albedo(table: xr.Dataset, *, samples: int, seed: int) -> xr.Dataset:
-    """Add ``albedo`` = E(mu, alpha) per cell: the equal-energy shaders scale their lobes to it
-    (render/lobe_shaders.py), and the other variants' LUTs carry it for comparison."""
-    from ..references.ggx import alpha_from_roughness
-    from ..references.integrals import albedo
-
-    r, mu = xr.broadcast(table["roughness"], table["cos_theta"])
-    e = albedo(mu.values, alpha_from_roughness(r.values), samples=samples, seed=seed)
+def with_albedo(table: xr.Dataset, albedo: xr.Dataset) -> xr.Dataset:
+    """Add ``albedo`` = E(mu, alpha) per cell from the acquired albedo table (same grid): the
+    equal-energy shaders scale their lobes to it (render/lobe_shaders.py); the other variants'
+    LUTs carry it for comparison."""
     out = table.copy()
-    out["albedo"] = (("roughness", "cos_theta"), e)
-    out["albedo"].attrs["long_name"] = "GGX directional albedo E(mu, alpha), F = 1"
+    out["albedo"] = albedo["albedo"].transpose("roughness", "cos_theta")
     return out
 
 
-def _fit(settings: Mapping[str, Any], variant: str, root: Path, progress: Progress | None):
+def _acquire(settings: Mapping[str, Any], root: Path) -> tuple[xr.Dataset, xr.Dataset]:
+    """The ground truth tables on the fit grid: GGX albedo and the split-sum DFG pair."""
+    from ..acquire import acquire_albedo, acquire_dfg
+
+    n, samples = settings["grid"], settings["samples"]
+    kwargs = {"samples": samples, "seed": settings["seed"], "cache_dir": root / "cache"}
+    albedo = acquire_albedo(n, n, path=root / "tables" / "albedo.nc", **kwargs)
+    dfg = acquire_dfg(n, n, path=root / "tables" / "dfg.nc", **kwargs)
+    return albedo, dfg
+
+
+def _fit(
+    settings: Mapping[str, Any],
+    variant: str,
+    root: Path,
+    albedo: xr.Dataset,
+    progress: Progress | None,
+):
     from ..fitting.config import build_job
     from ..fitting.executors import make_executor
     from ..fitting.sweep import sweep
@@ -250,7 +262,7 @@ def _fit(settings: Mapping[str, Any], variant: str, root: Path, progress: Progre
             progress=report,
             config=job.config,
         )
-    table = with_albedo(table, samples=settings["samples"], seed=settings["seed"])
+    table = with_albedo(table, albedo)
     write_table(table, table_path)
     step.finish({"median_error": float(table["error"].median())})
     return table, False
@@ -264,6 +276,7 @@ def run(
     progress: Progress | None = None,
 ) -> Path:
     """Run the case study into ``out_dir`` and return the path of ``report.html``."""
+    from ..export.luts import write_lut
     from ..fitting.table import write_table
     from ..render.validate import validate, write_metrics
     from ..store import RunStore
@@ -275,10 +288,15 @@ def run(
     reused: dict[str, bool] = {}
     store = RunStore()
     with store.run("ggx-ibl", settings, seed=settings["seed"]) as handle:
+        t0 = time.perf_counter()
+        albedo, dfg = _acquire(settings, root)
+        timings["acquire"] = time.perf_counter() - t0
         tables: dict[str, xr.Dataset] = {}
         for variant in settings["models"]:
             t0 = time.perf_counter()
-            tables[variant], reused[f"fit {variant}"] = _fit(settings, variant, root, progress)
+            tables[variant], reused[f"fit {variant}"] = _fit(
+                settings, variant, root, albedo, progress
+            )
             timings[f"fit {variant}"] = time.perf_counter() - t0
             write_table(tables[variant], root / "tables" / f"{variant}.nc")
         vstep = Step(
@@ -327,6 +345,8 @@ def run(
                 seed=settings["seed"],
                 progress=vprogress,
             )
+            if progress is not None:
+                progress("validate done", total, total)
             records = json.loads(json.dumps(result.records))
             write_metrics(vstep.folder / "metrics.json", records)
             vstep.finish({"records": len(records)})
@@ -335,6 +355,9 @@ def run(
         write_metrics(root / "metrics.json", records)
         t0 = time.perf_counter()
         exports = export_tables(tables, root / "export")
+        dfg_lut = root / "export" / "dfg.exr"
+        write_lut(dfg, dfg_lut, variables=["scale", "bias"], name="dfg")
+        exports["split-sum DFG LUT (EXR)"] = str(dfg_lut)
         timings["export"] = time.perf_counter() - t0
         report = write_report(
             root / "report.html",

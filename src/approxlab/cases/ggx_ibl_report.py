@@ -83,9 +83,15 @@ def spread_ratio(table: xr.Dataset) -> np.ndarray | None:
 def _polar_grid(tables: Mapping[str, xr.Dataset]) -> bytes:
     first = next(iter(tables.values()))
     nr, nm = first["error"].shape
-    rows = [round(nr * f) for f in (0.2, 0.5, 0.85)]
-    cols = [nm - 1, nm // 2, max(0, nm // 8)]
-    fig, axes = plt.subplots(3, 3, figsize=(12, 12), subplot_kw={"projection": "polar"})
+    rows = sorted({min(nr - 1, round((nr - 1) * f)) for f in (0.2, 0.5, 0.85)})
+    cols = sorted({nm - 1, nm // 2, nm // 8}, reverse=True)
+    fig, axes = plt.subplots(
+        len(rows),
+        len(cols),
+        figsize=(4 * len(cols), 4 * len(rows)),
+        squeeze=False,
+        subplot_kw={"projection": "polar"},
+    )
     for a, i in enumerate(rows):
         for b, j in enumerate(cols):
             r = float(first["roughness"][i])

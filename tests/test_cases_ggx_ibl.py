@@ -1,0 +1,164 @@
+"""The main job end to end on a tiny config: outputs, caching, determinism, errors, the report."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from approxlab.fitting.table import read_table
+
+from .browser import ARTIFACTS, console_errors, headless_chromium, network_requests
+
+TINY = """
+[ggx-ibl]
+grid = 3
+samples = 256
+models = ["asg", "combined-equal-energy", "combined-free"]
+roughness = [0.5]
+image_size = 24
+spp = 16
+env_height = 32
+workers = 1
+"""
+
+
+def approxlab(*args, env=None, timeout=600):
+    return subprocess.run(
+        [sys.executable, "-m", "approxlab.cli", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=env,
+    )
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    root = tmp_path_factory.mktemp("ggx")
+    config = root / "tiny.toml"
+    config.write_text(TINY)
+    env = {**os.environ, "APPROXLAB_STORE": str(root / "runs.sqlite")}
+    first = approxlab("run", str(config), "--out", str(root / "a"), env=env)
+    assert first.returncode == 0, first.stderr
+    second = approxlab("run", str(config), "--out", str(root / "a"), env=env)
+    assert second.returncode == 0, second.stderr
+    return root, config, env, first, second
+
+
+@pytest.mark.slow
+def test_outputs(tiny_run):
+    root, *_ = tiny_run
+    out = root / "a"
+    assert (out / "report.html").is_file()
+    for name in ("asg", "combined-equal-energy", "combined-free", "albedo", "dfg"):
+        assert (out / "tables" / f"{name}.nc").is_file()
+    records = json.loads((out / "metrics.json").read_text())
+    keys = {"env", "scene", "roughness", "method", "band", "metric", "value"}
+    assert all(set(r) == keys for r in records)
+    methods = {r["method"] for r in records}
+    assert methods == {
+        "split-sum",
+        "split-sum-dominant",
+        "asg",
+        "combined-equal-energy",
+        "combined-free",
+    }
+    assert {r["env"] for r in records} == {"procedural", "studio"}
+    assert {r["band"] for r in records} == {"all", "normal", "mid", "grazing"}
+    assert {r["metric"] for r in records} == {"flip", "rel-mse", "psnr", "ssim"}
+    for name in ("combined-equal-energy.exr", "dfg.exr"):
+        assert (out / "export" / name).is_file()
+        assert (out / "export" / f"{name}.json").is_file()
+
+
+@pytest.mark.slow
+def test_second_run_reuses_every_step_and_tables_are_identical(tiny_run, tmp_path):
+    root, config, env, _, _ = tiny_run
+    store = root / "runs.sqlite"
+    listing = approxlab("runs", "list", env=env)
+    assert listing.returncode == 0
+    compare = approxlab("runs", "compare", "1", "2", env=env)
+    assert compare.returncode == 0, compare.stderr
+    assert "same config" in compare.stdout.lower() or "identical" in compare.stdout.lower()
+    assert store.is_file()
+    # A fresh run into another folder (no cache) gives bit-identical tables.
+    third = approxlab("run", str(config), "--out", str(tmp_path / "b"), env=env)
+    assert third.returncode == 0, third.stderr
+    for name in ("combined-equal-energy", "combined-free", "asg"):
+        a = read_table(root / "a" / "tables" / f"{name}.nc")
+        b = read_table(tmp_path / "b" / "tables" / f"{name}.nc")
+        assert a.attrs["config_hash"] == b.attrs["config_hash"]
+        for var in a.data_vars:
+            np.testing.assert_array_equal(a[var].values, b[var].values)
+    html = (root / "a" / "report.html").read_text()
+    # the second run's report records that the 3 fits and the validation came from the cache
+    assert html.count("<td>True</td>") == 4
+
+
+@pytest.mark.parametrize(
+    ("body", "message"),
+    [
+        ("[ggx-ibl]\nfoo = 1\n", "Unknown key 'foo' in [ggx-ibl]"),
+        (
+            "[ggx-ibl]\nroughness = [0.5, 1.5]\n",
+            "The 'roughness' parameter must be in [0, 1]; got 1.5.",
+        ),
+        (
+            "[ggx-ibl]\nenvironments = ['/nonexistent/map.exr']\n",
+            "The environment '/nonexistent/map.exr' is neither 'procedural'",
+        ),
+        ("[ggx-ibl]\nmodels = ['combined-magic']\n", "The 'models' parameter must be one of"),
+        ("[other]\n", "must hold exactly one table named after a case"),
+    ],
+)
+def test_bad_config_is_refused_before_any_work(tmp_path, body, message):
+    config = tmp_path / "bad.toml"
+    config.write_text(body)
+    out = tmp_path / "out"
+    res = approxlab(
+        "run",
+        str(config),
+        "--out",
+        str(out),
+        env={**os.environ, "APPROXLAB_STORE": str(tmp_path / "s.sqlite")},
+    )
+    assert res.returncode == 2
+    assert "Traceback" not in res.stderr
+    lines = [ln for ln in res.stderr.strip().splitlines() if ln.startswith("error:")]
+    assert len(lines) == 1 and message in lines[0], res.stderr
+    assert not out.exists()
+
+
+@pytest.mark.slow
+def test_report_in_headless_chromium(tiny_run):
+    root, *_ = tiny_run
+    report = Path(root / "a" / "report.html")
+    with headless_chromium() as driver:
+        driver.get(report.as_uri())
+        flip = driver.find_elements("css selector", ".flipper")[0]
+
+        def shown():
+            return [
+                i.get_attribute("alt")
+                for i in flip.find_elements("tag name", "img")
+                if i.is_displayed()
+            ]
+
+        before = shown()
+        assert before == ["reference"]
+        flip.find_elements("tag name", "img")[0].click()
+        after = shown()
+        assert after != before and len(after) == 1
+        # every static plot is a non-empty image, every interactive plot has drawn its svg
+        for img in driver.find_elements("css selector", "img.plot"):
+            assert img.get_property("naturalWidth") > 0
+        for pid in ("pl-polar", "pl-err-mu", "pl-err-r"):
+            assert driver.find_elements("css selector", f"#{pid} .main-svg"), pid
+        ARTIFACTS.mkdir(exist_ok=True)
+        driver.save_screenshot(str(ARTIFACTS / "ggx-ibl-report.png"))
+        assert console_errors(driver) == []
+        assert network_requests(driver) == []
