@@ -39,7 +39,7 @@ def test_defaults_are_filled_so_equal_meanings_hash_equal():
         "sampling": "centre",
     }
     assert cfg["objective"]["samples"] == 32768 and cfg["objective"]["norm"] == "l2"
-    assert cfg["optimizer"] == {"method": "lbfgsb", "options": {}}
+    assert cfg["optimizer"] == {"method": "lbfgsb", "options": {}, "scaling": "jacobian"}
     assert "continuation" not in cfg["starts"]
     explicit = validate_config(
         {**MINIMAL, "seed": 0, "objective": {"samples": 32768}, "reference": {"kind": "ggx"}}

@@ -1,4 +1,4 @@
-"""``approxlab fit CONFIG.toml --out DIR``: sweep a lobe fit over its domain, write DIR/table.nc.
+"""``approxlab fit CONFIG.toml|NAME --out DIR``: sweep a lobe fit over its domain, write its table.
 
 DIR also receives ``config.json`` (the validated config, defaults filled in) and ``checkpoint/``
 (one row per finished cell; ``--resume`` continues from it). The run is recorded in the run store.
@@ -16,8 +16,9 @@ import typer
 import xarray as xr
 
 from ..atomic import write_text
+from ..cases.ggx_ibl_fit import resolve_config
 from ..errors import check_positive_int
-from ..fitting.config import build_job, load_config
+from ..fitting.config import build_job
 from ..fitting.executors import make_executor
 from ..fitting.sweep import sweep
 from ..fitting.table import write_table
@@ -72,7 +73,14 @@ class _LazyBar:
 def register(app: typer.Typer) -> None:
     @app.command("fit")
     def fit_cmd(
-        config: Annotated[Path, typer.Argument(help="The fit's TOML config.")],
+        config: Annotated[
+            str,
+            typer.Argument(
+                help="The fit's TOML config, or a built-in name (ggx-sg, ggx-asg, "
+                "ggx-multilobe-independent, ggx-combined-equal-energy, ggx-combined-free, "
+                "ggx-combined-artifact-free)."
+            ),
+        ],
         out: Annotated[Path, typer.Option("--out", help="Output folder (table.nc, checkpoint).")],
         workers: Annotated[
             int | None,
@@ -92,13 +100,17 @@ def register(app: typer.Typer) -> None:
         seed: Annotated[
             int | None, typer.Option("--seed", help="Override the config's seed.")
         ] = None,
+        preset: Annotated[
+            str | None,
+            typer.Option("--preset", help="quick or full (built-in configs only; default full)."),
+        ] = None,
         store: Annotated[
             Path | None,
             typer.Option("--store", help="Run store (default: $APPROXLAB_STORE or ~/.cache)."),
         ] = None,
     ) -> None:
         """Fit the config's model at every cell of its domain and record the run."""
-        cfg = load_config(config)
+        cfg = resolve_config(config, preset)
         if seed is not None:
             cfg["seed"] = check_positive_int("seed", seed, minimum=0)
         job = build_job(cfg)

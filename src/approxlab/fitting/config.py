@@ -34,6 +34,7 @@ checked: unknown keys, values of the wrong type or out of range and missing requ
     method = "nelder-mead"            # [lbfgsb] a registered method (fitting.optimizers)
     options = { maxiter = 2000 }      # [{}] the method's own options (unknown ones are errors)
     max_nfev = 20000                  # [absent: unlimited] evaluation budget per start
+    scaling = "jacobian"              # [jacobian] Gauss-Newton diagonal scaling, or "none"
 
     [starts]
     guess = true                      # [true] the model's guess
@@ -66,7 +67,7 @@ from ..models import (
 )
 from .objectives import NORMS
 from .optimizers import method_info, method_names
-from .problem import LobeFitProblem
+from .problem import SCALINGS, LobeFitProblem
 from .starts import StartPlan
 from .sweep import DIRECTIONS
 
@@ -181,6 +182,7 @@ OPTIMIZER_SCHEMA = {
     "method": Key("lbfgsb", lambda name, value: check_choice(name, value, method_names())),
     "options": Key({}, _table),
     "max_nfev": Key(None, _int(1)),
+    "scaling": Key("jacobian", _choice(SCALINGS)),
 }
 
 
@@ -380,6 +382,7 @@ def build_job(config: Mapping[str, Any]) -> FitJob:
         g2=config["reference"]["g2"],
         albedo_constraint=objective["albedo_constraint"],
         solve_for=objective.get("solve_for"),
+        scaling=optimizer["scaling"],
     )
     return FitJob(
         problem=problem,
