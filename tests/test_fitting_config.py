@@ -64,7 +64,7 @@ def test_defaults_are_filled_so_equal_meanings_hash_equal():
         (with_("", foo=1), "Unknown key 'foo' at the top level of the config; allowed are 'seed',"),
         (
             with_("model", lobes=2),
-            "Unknown key 'lobes' in [model] for model 'sg'; allowed are 'name'.",
+            "Unknown key 'lobes' in [model] for model 'sg'; allowed are 'name', 'in_plane'.",
         ),
         (
             with_("optimizer", method="nelder-mead", options={"maxiterations": 3}),

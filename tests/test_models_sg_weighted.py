@@ -53,3 +53,22 @@ def test_models_report_their_settings_as_config():
     assert combined.with_albedo(0.3).config == expected
     # and the config rebuilds the model
     assert CombinedMultiLobe(**expected).param_names == combined.param_names
+
+
+def test_in_plane_sg_is_the_full_sg_at_elevation_zero():
+    full, plane = SphericalGaussian(), SphericalGaussian(in_plane=True)
+    assert plane.param_names == ("angle", "sharpness", "amplitude")
+    assert plane.config == {"in_plane": True}
+    dirs = sobol_directions(256, seed=1)
+    x = np.array([0.4, 30.0, 1.5])
+    xf = np.array([0.4, 0.0, 30.0, 1.5])
+    np.testing.assert_array_equal(plane.eval(x, dirs), full.eval(xf, dirs))
+    _, jac = plane.eval_grad(x, dirs)
+    _, jac_full = full.eval_grad(xf, dirs)
+    np.testing.assert_array_equal(jac, jac_full[:, [0, 2, 3]])
+    assert plane.integral_squared(x) == full.integral_squared(xf)
+    ctx = {"view": np.array([0.6, 0.0, 0.8]), "alpha": 0.25}
+    np.testing.assert_array_equal(plane.guess(**ctx), full.guess(**ctx)[[0, 2, 3]])
+    assert len(plane.default_bounds(**ctx)) == 3
+    with pytest.raises(ApproxlabError, match="'in_plane' parameter of SphericalGaussian"):
+        SphericalGaussian(in_plane=1)

@@ -386,26 +386,56 @@ class SGMixture:
 
 
 class SphericalGaussian(SGMixture):
-    """One SG lobe. params: angle, elevation (the axis, see ``base``), sharpness, amplitude."""
+    """One SG lobe. params: angle, elevation (the axis, see ``base``), sharpness, amplitude.
+
+    ``in_plane=True`` fixes the axis in the plane of incidence (elevation 0): params angle,
+    sharpness, amplitude. The GGX lobe is symmetric about that plane, so its best SG is too.
+    """
 
     name = "SphericalGaussian"
-    param_names = ("angle", "elevation", "sharpness", "amplitude")
+
+    def __init__(self, *, in_plane: bool = False) -> None:
+        if not isinstance(in_plane, bool):
+            raise ApproxlabError(
+                f"The 'in_plane' parameter of {self.name} must be True or False; got {in_plane!r}."
+            )
+        self.in_plane = in_plane
+        self.param_names = (
+            ("angle", "sharpness", "amplitude")
+            if in_plane
+            else ("angle", "elevation", "sharpness", "amplitude")
+        )
+
+    @property
+    def config(self) -> dict[str, object]:
+        return {"in_plane": True} if self.in_plane else {}
+
+    def _full(self, params: np.ndarray) -> np.ndarray:
+        p = np.asarray(params, dtype=np.float64)
+        return np.array([p[0], 0.0, p[1], p[2]]) if self.in_plane else p
 
     def lobes(self, params: np.ndarray) -> Lobes:
-        angle, elevation, sharpness, amplitude = params
+        angle, elevation, sharpness, amplitude = self._full(params)
         axis, _ = axis_from_angles(angle, elevation)
         lobes = Lobes(axis[None], np.array([sharpness]), np.array([amplitude]))
         self._check_lobes(self.name, lobes, [""])
         return lobes
 
     def lobes_jacobian(self, params: np.ndarray) -> tuple[Lobes, LobesJacobian]:
+        full = self._full(params)
         lobes = self.lobes(params)
-        _, daxis = axis_from_angles(params[0], params[1])
+        _, daxis = axis_from_angles(full[0], full[1])
         dmu = np.zeros((1, 3, 4))
         dmu[0, :, 0], dmu[0, :, 1] = daxis[0], daxis[1]
         dlam = np.array([[0.0, 0.0, 1.0, 0.0]])
         damp = np.array([[0.0, 0.0, 0.0, 1.0]])
+        if self.in_plane:
+            keep = [0, 2, 3]
+            dmu, dlam, damp = dmu[:, :, keep], dlam[:, keep], damp[:, keep]
         return lobes, LobesJacobian(dmu, dlam, damp)
+
+    def _drop(self, values: list) -> list:
+        return [values[0], *values[2:]] if self.in_plane else values
 
     def default_bounds(self, **context) -> list[tuple[float, float]]:
         """angle in [-pi/2, pi/2], elevation in [-pi/2, pi/2], sharpness and amplitude from the
@@ -413,7 +443,9 @@ class SphericalGaussian(SGMixture):
         ctx = cell_context(self.name, **context)
         s_lo, s_hi = sharpness_bounds(ctx)
         half = np.pi / 2
-        return [(-half, half), (-half, half), (s_lo, s_hi), (0.0, amplitude_max(ctx, s_hi))]
+        return self._drop(
+            [(-half, half), (-half, half), (s_lo, s_hi), (0.0, amplitude_max(ctx, s_hi))]
+        )
 
     def guess(self, *, view: np.ndarray, alpha: float, **context) -> np.ndarray:
         """The lobe at the mirror direction, sharpness from alpha (``guess_sharpness``), amplitude
@@ -421,5 +453,5 @@ class SphericalGaussian(SGMixture):
         ctx = cell_context(self.name, view=view, alpha=alpha, **context)
         sharpness = guess_sharpness(ctx.alpha, ctx.mu)
         amplitude = ctx.albedo / float(sg_integral(1.0, sharpness))
-        x = [mirror_angle(ctx, self.name), 0.0, sharpness, amplitude]
+        x = self._drop([mirror_angle(ctx, self.name), 0.0, sharpness, amplitude])
         return clip_to_bounds(x, self.default_bounds(view=view, alpha=alpha, **context))
