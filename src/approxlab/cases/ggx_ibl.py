@@ -276,7 +276,6 @@ def run(
     progress: Progress | None = None,
 ) -> Path:
     """Run the case study into ``out_dir`` and return the path of ``report.html``."""
-    from ..export.luts import write_lut
     from ..fitting.table import write_table
     from ..render.validate import validate, write_metrics
     from ..store import RunStore
@@ -354,10 +353,7 @@ def run(
         timings["validate"] = time.perf_counter() - t0
         write_metrics(root / "metrics.json", records)
         t0 = time.perf_counter()
-        exports = export_tables(tables, root / "export")
-        dfg_lut = root / "export" / "dfg.exr"
-        write_lut(dfg, dfg_lut, variables=["scale", "bias"], name="dfg")
-        exports["split-sum DFG LUT (EXR)"] = str(dfg_lut)
+        exports = export_tables(tables, dfg, root / "export")
         timings["export"] = time.perf_counter() - t0
         report = write_report(
             root / "report.html",
@@ -380,17 +376,35 @@ def run(
     return report
 
 
-def export_tables(tables: Mapping[str, xr.Dataset], folder: Path) -> dict[str, str]:
-    """Each fitted table as an EXR LUT with its layout sidecar (the engine-facing files)."""
+def export_tables(
+    tables: Mapping[str, xr.Dataset], dfg: xr.Dataset, folder: Path
+) -> dict[str, str]:
+    """The engine-facing files: every fitted table as an EXR LUT with its layout sidecar, GLSL
+    and HLSL shaders (with their DDS LUTs) for the models a shader can read from a Gaussian
+    chain, and the split-sum shader with its DFG LUT. The shaders' chain constants are those of
+    prefilter.py's default chains for a 1024 x 512 map (export/shaders.py)."""
     from ..export.luts import write_lut
+    from ..export.shaders import export_table
     from ..fitting.table import param_names_of
 
     out = {}
     for variant, table in tables.items():
-        names = [*param_names_of(table), "error"]
         path = folder / f"{variant}.exr"
-        write_lut(table, path, variables=names, name=variant.replace("-", "_"))
+        write_lut(
+            table, path, variables=[*param_names_of(table), "error"], name=variant.replace("-", "_")
+        )
         out[f"{variant} LUT (EXR)"] = str(path)
+        if variant == "asg":  # no isotropic chain to read: export/shaders.py refuses it
+            continue
+        for lang in ("glsl", "hlsl"):
+            shader = export_table(table, folder / f"{variant}.{lang}", lang)[0]
+            out[f"{variant} shader ({lang.upper()})"] = str(shader)
+    dfg_lut = folder / "dfg.exr"
+    write_lut(dfg, dfg_lut, variables=["scale", "bias"], name="dfg")
+    out["split-sum DFG LUT (EXR)"] = str(dfg_lut)
+    for lang in ("glsl", "hlsl"):
+        shader = export_table(dfg, folder / f"split-sum.{lang}", lang)[0]
+        out[f"split-sum shader ({lang.upper()})"] = str(shader)
     return out
 
 
