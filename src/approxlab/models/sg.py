@@ -393,6 +393,7 @@ class SphericalGaussian(SGMixture):
     """
 
     name = "SphericalGaussian"
+    param_names = ("angle", "elevation", "sharpness", "amplitude")  # in_plane=False (default)
 
     def __init__(self, *, in_plane: bool = False) -> None:
         if not isinstance(in_plane, bool):
