@@ -177,14 +177,41 @@ def _chains(env: EnvMap, size: int | None):
     return prefilter_gaussian(env, size=size), prefilter_ggx(env, size=size and size // 2)
 
 
-def _shade_table(scene: Scene, env: EnvMap, gaussian: Any, table: xr.Dataset) -> tuple[str, Any]:
-    from ..models import AnisotropicSphericalGaussian
-    from .lobe_shaders import lobe_table, shade_asg_ideal, shade_lobes
+def method_tables(tables: Sequence[xr.Dataset]) -> dict[str, Any]:
+    """``{method: LobeTable}`` of fitted tables, checked before any rendering: each table must
+    name its model (``config_json``), and no two tables may give the same method (their images
+    and metric records would overwrite each other)."""
+    from .lobe_shaders import lobe_table
 
-    lt = lobe_table(table)
-    if isinstance(lt.model, AnisotropicSphericalGaussian):
-        return method_of_model(lt.model), shade_asg_ideal(scene, env, lt)
-    return method_of_model(lt.model), shade_lobes(scene, gaussian, lt)
+    out: dict[str, Any] = {}
+    for i, table in enumerate(tables):
+        lt = lobe_table(table)
+        method = method_of_model(lt.model)
+        if method in out:
+            raise ApproxlabError(
+                f"The 'tables' parameter of validate holds two tables for the method {method!r} "
+                f"(table {i} repeats it); give one table per method."
+            )
+        out[method] = lt
+    return out
+
+
+def _check_unique(name: str, values: list[Any]) -> None:
+    repeated = sorted({str(v) for v in values if values.count(v) > 1})
+    if repeated:
+        raise ApproxlabError(
+            f"The '{name}' parameter of validate must not repeat a value; got {repeated[0]!r} "
+            f"more than once."
+        )
+
+
+def _shade_table(scene: Scene, env: EnvMap, gaussian: Any, table: Any) -> np.ndarray:
+    from ..models import AnisotropicSphericalGaussian
+    from .lobe_shaders import shade_asg_ideal, shade_lobes
+
+    if isinstance(table.model, AnisotropicSphericalGaussian):
+        return shade_asg_ideal(scene, env, table)
+    return shade_lobes(scene, gaussian, table)
 
 
 def validate(
@@ -212,6 +239,12 @@ def validate(
         check_choice("scenes", s, SCENES, owner="validate")
     check_positive_int("size", size, owner="validate")
     check_positive_int("spp", spp, owner="validate")
+    check_positive_int("seed", seed, minimum=0, owner="validate")
+    # repeats would render twice into one folder and duplicate the metric records
+    _check_unique("roughness", [float(r) for r in roughness])
+    _check_unique("scenes", list(scenes))
+    _check_unique("environments", [environment_name(e) for e in environments])
+    lobe_tables = method_tables(tables)
     envs = [(environment_name(e), load_environment(e, height=env_height)) for e in environments]
     out = Path(out_dir)
     records: list[dict[str, Any]] = []
@@ -228,9 +261,8 @@ def validate(
                 sr.images["reference"] = ref.image
                 sr.images["split-sum"] = shade_split_sum(scene, ggx, direction="reflection")
                 sr.images["split-sum-dominant"] = shade_split_sum(scene, ggx, direction="dominant")
-                for table in tables:
-                    method, image = _shade_table(scene, env, gaussian, table)
-                    sr.images[method] = image
+                for method, table in lobe_tables.items():
+                    sr.images[method] = _shade_table(scene, env, gaussian, table)
                 sr.exposure = auto_exposure(ref.image, scene.mask)
                 folder = out / env_name / f"{kind}-r{r:g}"
                 _write_scene(folder, sr)

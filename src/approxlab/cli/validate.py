@@ -1,0 +1,126 @@
+"""``approxlab validate TABLE [TABLE ...] --out DIR``: fitted tables rendered against the reference.
+
+For every environment, scene and roughness it renders the importance-sampled reference, the
+split-sum baselines (reflection and dominant direction) and each table's lobe model, and writes
+under DIR the images (EXR + tone-mapped PNG), difference images, flip-books and ``metrics.json``
+(flat records ``{env, scene, roughness, method, band, metric, value}``); see
+:mod:`approxlab.render.validate`. Every input is checked before the first render.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated, Any
+
+import typer
+
+from .progress import progress_bar
+
+if TYPE_CHECKING:
+    from rich.progress import Progress
+
+METRICS_NAME = "metrics.json"
+
+_TABLES = typer.Argument(help="Fitted lobe tables (NetCDF), at most one per model variant.")
+_ENV = typer.Option(
+    "--env", help="'procedural', a built-in map (studio) or an EXR/HDR file; repeat for more."
+)
+_ROUGHNESS = typer.Option("--roughness", help="Perceptual roughness in [0, 1]; repeat for more.")
+_SCENE = typer.Option("--scene", help="sphere or plane; repeat for both.")
+_SIZE = typer.Option("--size", help="Image height in pixels (the plane is twice as wide).")
+_SPP = typer.Option("--spp", help="Samples per pixel of the reference render.")
+_ENV_HEIGHT = typer.Option(
+    "--env-height", help="Box-filter the maps down to this height (the map's / a power of two)."
+)
+_SEED = typer.Option("--seed", help="Seed of the reference's sampler.")
+_OUT = typer.Option("--out", help="Output folder.")
+
+DEFAULT_ROUGHNESS = (0.3, 0.6, 0.9)
+
+
+class _LazyBar:
+    """Progress over the (env, scene, roughness) renders; the bar appears at the first report,
+    i.e. after every input has been checked, so a bad input prints its one line and nothing else.
+    """
+
+    def __init__(self, total: int) -> None:
+        self.total = total
+        self.done = 0
+        self.bar: Progress | None = None
+
+    def __call__(self, label: str) -> None:
+        if self.bar is None:
+            self.bar = progress_bar()
+            self.task = self.bar.add_task("validate", total=self.total)
+            self.bar.start()
+        # validate reports a scene when it starts it: the ones before it are finished
+        self.bar.update(self.task, completed=self.done, description=label)
+        self.done += 1
+
+    def __enter__(self) -> _LazyBar:
+        return self
+
+    def __exit__(self, exc_type: object, *exc: object) -> None:
+        if self.bar is not None:
+            if exc_type is None:
+                self.bar.update(self.task, completed=self.total, description="validate")
+            self.bar.stop()
+
+
+def summary_lines(records: list[dict[str, Any]]) -> list[str]:
+    """One line per method: mean FLIP over all renders, in the whole image and the grazing band."""
+    flips: dict[tuple[str, str], list[float]] = defaultdict(list)
+    for r in records:
+        if r["metric"] == "flip" and r["band"] in ("all", "grazing") and math.isfinite(r["value"]):
+            flips[(r["method"], r["band"])].append(r["value"])
+    methods = dict.fromkeys(m for m, _ in flips)
+    lines = []
+    for m in methods:
+        cells = []
+        for band in ("all", "grazing"):
+            values = flips.get((m, band))
+            cells.append(f"{band} {sum(values) / len(values):.4f}" if values else f"{band} -")
+        lines.append(f"{m:<24} mean FLIP: " + ", ".join(cells))
+    return lines
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("validate")
+    def validate_cmd(
+        tables: Annotated[list[Path], _TABLES],
+        out: Annotated[Path, _OUT],
+        env: Annotated[list[str] | None, _ENV] = None,
+        roughness: Annotated[list[float] | None, _ROUGHNESS] = None,
+        scene: Annotated[list[str] | None, _SCENE] = None,
+        size: Annotated[int, _SIZE] = 128,
+        spp: Annotated[int, _SPP] = 256,
+        env_height: Annotated[int | None, _ENV_HEIGHT] = None,
+        seed: Annotated[int, _SEED] = 0,
+    ) -> None:
+        """Render reference, split-sum and TABLE's models; write images and metrics.json to DIR."""
+        from ..render.validate import validate, write_metrics
+        from ..tables import read_dataset
+
+        envs = env or ["procedural"]
+        roughs = roughness or list(DEFAULT_ROUGHNESS)
+        scenes = scene or ["sphere"]
+        datasets = [read_dataset(t) for t in tables]
+        with _LazyBar(len(envs) * len(roughs) * len(scenes)) as bar:
+            result = validate(
+                datasets,
+                envs,
+                roughs,
+                out,
+                scenes=scenes,
+                size=size,
+                spp=spp,
+                env_height=env_height,
+                seed=seed,
+                progress=bar,
+            )
+        metrics = write_metrics(out / METRICS_NAME, result.records)
+        for line in summary_lines(result.records):
+            typer.echo(line)
+        typer.echo(f"metrics: {metrics}")
