@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/approxlab run acquire-preview --preset quick --out out/demo
+	$(BIN)/approxlab run ggx-ibl --preset quick --out out/demo
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests bench

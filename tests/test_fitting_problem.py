@@ -137,7 +137,7 @@ def test_lobe_problem_in_a_real_sweep():
     table = sweep(
         problem, domain, seed=3, executor=LocalExecutor(workers=1), continuation="cos_theta"
     )
-    assert set(SphericalGaussian.param_names) <= set(table.data_vars)
+    assert set(SphericalGaussian().param_names) <= set(table.data_vars)
     assert np.all(np.isfinite(table["error"].values)) and np.all(table["success"].values)
     # Rougher lobes are wider and less Gaussian-like near grazing; every error stays < 0.5.
     assert float(table["error"].max()) < 0.5

@@ -30,26 +30,24 @@ from ..atomic import write_text
 from ..errors import ApproxlabError, check_choice, check_positive_int, check_range
 from ..provenance import config_hash, package_versions
 
-#: The fitted variants, by the validation method name each one produces.
-MODEL_SECTIONS: dict[str, dict[str, Any]] = {
-    "asg": {"name": "asg"},
-    "multilobe-independent": {"name": "multi-lobe"},
-    "combined-equal-energy": {"name": "combined", "amplitude": "equal-energy"},
-    "combined-free": {"name": "combined", "amplitude": "free"},
-    "combined-artifact-free": {
-        "name": "combined",
-        "amplitude": "equal-energy",
-        "artifact_free": True,
-    },
-}
+#: The variants the main job fits by default (each a built-in config, cases/configs/ggx-*.toml,
+#: named as the validation method it produces): the talk's three ideas and every variant.
+DEFAULT_MODELS = [
+    "asg",
+    "multilobe-independent",
+    "combined-equal-energy",
+    "combined-free",
+    "combined-artifact-free",
+]
 
 PRESETS: dict[str, dict[str, Any]] = {
+    # quick: the 3-minute demo on 2 cores (fits of every variant on 16 x 16 cells at 4096
+    # directions, two environments at 96 px); full: the issue's 64 x 64 tables at 32768.
     "quick": {
         "grid": 16,
         "samples": 4096,
         "lobes": 4,
-        "method": "nelder-mead",
-        "models": list(MODEL_SECTIONS),
+        "models": list(DEFAULT_MODELS),
         "environments": ["procedural", "studio"],
         "roughness": [0.3, 0.6, 0.9],
         "scenes": ["sphere"],
@@ -63,8 +61,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "grid": 64,
         "samples": 32768,
         "lobes": 4,
-        "method": "nelder-mead",
-        "models": list(MODEL_SECTIONS),
+        "models": list(DEFAULT_MODELS),
         "environments": ["procedural", "studio"],
         "roughness": [0.3, 0.45, 0.6, 0.8, 0.9],
         "scenes": ["sphere", "plane"],
@@ -81,8 +78,7 @@ SETTINGS: dict[str, str] = {
     "grid": "cells along roughness and along cos_theta of the fitted tables",
     "samples": "importance-sampled directions per cell in the fitting objective",
     "lobes": "K, the lobes of the multi-lobe models (1..8)",
-    "method": "the optimizer (a registered method name; the talk used nelder-mead)",
-    "models": f"which variants to fit, a subset of {list(MODEL_SECTIONS)}",
+    "models": "which variants to fit (cases/ggx_ibl_fit.VARIANTS)",
     "environments": "'procedural', a built-in map name or EXR/HDR file paths",
     "roughness": "the roughness values rendered in validation, each in [0, 1]",
     "scenes": "validation scenes: 'sphere' and/or 'plane'",
@@ -102,8 +98,8 @@ def _check_list(name: str, value: Any) -> list[Any]:
 
 def validate_settings(raw: Mapping[str, Any]) -> dict[str, Any]:
     """The complete settings of a run: the preset's, overridden by ``raw``; errors name the key."""
-    from ..fitting.optimizers import method_names
     from ..render.validate import SCENES, load_environment
+    from .ggx_ibl_fit import VARIANTS
 
     raw = dict(raw)
     preset = check_choice("preset", raw.pop("preset", "quick"), PRESETS)
@@ -118,9 +114,8 @@ def validate_settings(raw: Mapping[str, Any]) -> dict[str, Any]:
     check_positive_int("lobes", s["lobes"])
     check_positive_int("workers", s["workers"], minimum=0)
     check_positive_int("seed", s["seed"], minimum=0)
-    check_choice("method", s["method"], method_names())
     for m in _check_list("models", s["models"]):
-        check_choice("models", m, MODEL_SECTIONS)
+        check_choice("models", m, VARIANTS)
     for r in _check_list("roughness", s["roughness"]):
         check_range("roughness", r, 0.0, 1.0)
     for sc in _check_list("scenes", s["scenes"]):
@@ -151,28 +146,14 @@ def load_settings(source: str | os.PathLike[str]) -> dict[str, Any]:
 
 
 def fit_config(settings: Mapping[str, Any], variant: str) -> dict[str, Any]:
-    """The ``approxlab fit`` config of one variant (validated by fitting.config)."""
-    from ..fitting.config import validate_config
+    """The ``approxlab fit`` config of one variant: the built-in config (cases/configs/) on this
+    run's grid, samples, lobe count and seed."""
+    from .ggx_ibl_fit import builtin_config
 
-    model = dict(MODEL_SECTIONS[variant])
-    if model["name"] in ("multi-lobe", "combined"):
-        model["lobes"] = settings["lobes"]
-    # The independent lobes have 4K parameters: the simplex method is hopeless there, so that
-    # variant always uses L-BFGS-B with the models' exact gradients.
-    method = "lbfgsb" if variant == "multilobe-independent" else settings["method"]
-    return validate_config(
-        {
-            "seed": settings["seed"],
-            "domain": {
-                "roughness": {"size": settings["grid"]},
-                "cos_theta": {"size": settings["grid"]},
-            },
-            "model": model,
-            "objective": {"samples": settings["samples"]},
-            "optimizer": {"method": method},
-            "starts": {"continuation": "cos_theta", "direction": "descending"},
-        }
-    )
+    overrides = {"grid": settings["grid"], "samples": settings["samples"], "seed": settings["seed"]}
+    if variant.startswith(("multilobe", "combined")):
+        overrides["lobes"] = settings["lobes"]
+    return builtin_config(variant, "full", **overrides)
 
 
 @dataclass
