@@ -10,11 +10,11 @@ from __future__ import annotations
 import importlib
 import inspect
 import os
-import tomllib
 from collections.abc import Callable
 from pathlib import Path
 
 from ..errors import ApproxlabError, check_choice
+from ..tomlfile import read_toml
 
 PRESETS = ("quick", "full")
 
@@ -36,13 +36,7 @@ def get_case(name: str) -> CaseRunner:
 
 def case_of_config(path: str | os.PathLike[str]) -> str:
     """The case a TOML config file is for: its one top-level table named after a case."""
-    path = Path(path)
-    if not path.is_file():
-        raise ApproxlabError(f"The config file {str(path)!r} does not exist.")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ApproxlabError(f"The config file {str(path)!r} is not valid TOML: {exc}") from None
+    data = read_toml(path)
     names = [k for k in data if k in CASES]
     if len(names) != 1:
         raise ApproxlabError(

@@ -18,7 +18,6 @@ from __future__ import annotations
 import json
 import os
 import time
-import tomllib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -130,13 +129,10 @@ def load_settings(source: str | os.PathLike[str]) -> dict[str, Any]:
     """Settings from a preset name ('quick', 'full') or a TOML file with a [ggx-ibl] table."""
     if str(source) in PRESETS:
         return validate_settings({"preset": str(source)})
+    from ..tomlfile import read_toml
+
     path = Path(source)
-    if not path.is_file():
-        raise ApproxlabError(f"The config file {str(path)!r} does not exist.")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ApproxlabError(f"The config file {str(path)!r} is not valid TOML: {exc}") from None
+    data = read_toml(path)
     unknown = [k for k in data if k != "ggx-ibl"]
     if unknown:
         raise ApproxlabError(
@@ -145,15 +141,19 @@ def load_settings(source: str | os.PathLike[str]) -> dict[str, Any]:
     return validate_settings(data.get("ggx-ibl", {}))
 
 
+def _overrides(settings: Mapping[str, Any], variant: str) -> dict[str, Any]:
+    """What this run changes in a variant's built-in config (cases/configs/)."""
+    out = {"grid": settings["grid"], "samples": settings["samples"], "seed": settings["seed"]}
+    if variant.startswith(("multilobe", "combined")):
+        out["lobes"] = settings["lobes"]
+    return out
+
+
 def fit_config(settings: Mapping[str, Any], variant: str) -> dict[str, Any]:
-    """The ``approxlab fit`` config of one variant: the built-in config (cases/configs/) on this
-    run's grid, samples, lobe count and seed."""
+    """The validated ``approxlab fit`` config of one variant in this run."""
     from .ggx_ibl_fit import builtin_config
 
-    overrides = {"grid": settings["grid"], "samples": settings["samples"], "seed": settings["seed"]}
-    if variant.startswith(("multilobe", "combined")):
-        overrides["lobes"] = settings["lobes"]
-    return builtin_config(variant, "full", **overrides)
+    return builtin_config(variant, "full", **_overrides(settings, variant))
 
 
 @dataclass
@@ -212,38 +212,30 @@ def _fit(
     root: Path,
     albedo: xr.Dataset,
     progress: Progress | None,
-):
-    from ..fitting.config import build_job
-    from ..fitting.executors import make_executor
-    from ..fitting.sweep import sweep
+) -> tuple[xr.Dataset, bool]:
+    """One variant's FitTable (cases/ggx_ibl_fit.fit_variant, with the artifact flag) plus the
+    cell albedo, cached under the hash of its config; returns (table, reused)."""
     from ..fitting.table import read_table, write_table
+    from .ggx_ibl_fit import fit_variant
 
-    config = fit_config(settings, variant)
-    step = Step(f"fit-{variant}", {"config": config}, root)
+    step = Step(f"fit-{variant}", {"config": fit_config(settings, variant)}, root)
     table_path = step.folder / "table.nc"
     if step.done:
         return read_table(table_path), True
-    job = build_job(config)
-    workers = settings["workers"] or None
 
-    def report(done: int, total: int) -> None:
+    def report(name: str, done: int, total: int) -> None:
         if progress is not None:
-            progress(f"fit {variant}", done, total)
+            progress(f"fit {name}", done, total)
 
-    with make_executor(workers) as executor:
-        table = sweep(
-            job.problem,
-            job.domain,
-            seed=job.seed,
-            executor=executor,
-            continuation=job.continuation,
-            direction=job.direction,
-            checkpoint=step.folder / "checkpoint",
-            resume=True,
-            progress=report,
-            config=job.config,
-        )
-    table = with_albedo(table, albedo)
+    fit_path, _ = fit_variant(
+        variant,
+        step.folder,
+        preset="full",
+        workers=settings["workers"] or None,
+        progress=report,
+        **_overrides(settings, variant),
+    )
+    table = with_albedo(read_table(fit_path), albedo)
     write_table(table, table_path)
     step.finish({"median_error": float(table["error"].median())})
     return table, False

@@ -183,7 +183,6 @@ def fit_variant(
     """
     from ..fitting.config import build_job, make_model
     from ..fitting.executors import make_executor
-    from ..fitting.sweep import sweep
     from ..fitting.table import write_table
 
     variant = _variant(name)
@@ -196,17 +195,8 @@ def fit_variant(
             progress(variant, done, total)
 
     with make_executor(workers) as executor:
-        table = sweep(
-            job.problem,
-            job.domain,
-            seed=job.seed,
-            executor=executor,
-            continuation=job.continuation,
-            direction=job.direction,
-            checkpoint=out / "checkpoints" / variant,
-            resume=True,
-            progress=report,
-            config=job.problem_config,
+        table = job.run(
+            executor, checkpoint=out / "checkpoints" / variant, resume=True, progress=report
         )
     model = make_model(config["model"])
     table = table.assign(artifact_variables(table, model))

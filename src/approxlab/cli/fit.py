@@ -20,7 +20,6 @@ from ..cases.ggx_ibl_fit import resolve_config
 from ..errors import check_positive_int
 from ..fitting.config import build_job
 from ..fitting.executors import make_executor
-from ..fitting.sweep import sweep
 from ..fitting.table import write_table
 from ..store import RunStore
 from .progress import progress_bar
@@ -122,17 +121,8 @@ def register(app: typer.Typer) -> None:
             run.metrics["executor"] = repr(executor)
             started = time.perf_counter()
             with _LazyBar(job.domain.size) as progress:
-                table = sweep(
-                    job.problem,
-                    job.domain,
-                    seed=job.seed,
-                    executor=executor,
-                    continuation=job.continuation,
-                    direction=job.direction,
-                    checkpoint=out / CHECKPOINT_NAME,
-                    resume=resume,
-                    progress=progress,
-                    config=job.problem_config,
+                table = job.run(
+                    executor, checkpoint=out / CHECKPOINT_NAME, resume=resume, progress=progress
                 )
             run.metrics.update(table_metrics(table))
             run.metrics["sweep_seconds"] = time.perf_counter() - started

@@ -51,10 +51,8 @@ from __future__ import annotations
 
 import inspect
 import os
-import tomllib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 from ..domain import MAPPINGS, SAMPLINGS, Axis, Domain
@@ -322,16 +320,9 @@ def validate_config(raw: Mapping[str, Any]) -> dict[str, Any]:
 
 def load_config(path: str | os.PathLike[str]) -> dict[str, Any]:
     """Read and validate a TOML config file."""
-    path = Path(path)
-    if not path.is_file():
-        raise ApproxlabError(f"The config file {str(path)!r} does not exist.")
-    try:
-        raw = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ApproxlabError(f"The config file {str(path)!r} is not valid TOML: {exc}.") from None
-    except UnicodeDecodeError:
-        raise ApproxlabError(f"The config file {str(path)!r} is not UTF-8 text.") from None
-    return validate_config(raw)
+    from ..tomlfile import read_toml
+
+    return validate_config(read_toml(path))
 
 
 def domain_of(config: Mapping[str, Any]) -> Domain:
@@ -357,6 +348,30 @@ class FitJob:
     @property
     def problem_config(self) -> dict[str, Any]:
         return {k: self.config[k] for k in PROBLEM_SECTIONS}
+
+    def run(
+        self,
+        executor: Any,
+        *,
+        checkpoint: str | os.PathLike[str] | None = None,
+        resume: bool = False,
+        progress: Callable[[int, int], None] | None = None,
+    ) -> Any:
+        """Sweep this job's problem over its domain (fitting.sweep.sweep) -> the FitTable."""
+        from .sweep import sweep
+
+        return sweep(
+            self.problem,
+            self.domain,
+            seed=self.seed,
+            executor=executor,
+            continuation=self.continuation,
+            direction=self.direction,
+            checkpoint=checkpoint,
+            resume=resume,
+            progress=progress,
+            config=self.problem_config,
+        )
 
 
 def build_job(config: Mapping[str, Any]) -> FitJob:
