@@ -5,14 +5,19 @@ pixels (51 472 of the 65 536). The baseline is the same estimator vectorized in 
 (shade_reference_numpy), measured in the same run on a 48 x 48 sphere at 256 spp (it runs at a
 rate independent of the image size, and the full render would take minutes). Target (issue 5):
 >= 18 million samples per second on 2 cores, what Mitsuba 3's LLVM variant reaches here.
+
+The machines are shared: every figure is the best of several runs, the single-thread figure is
+taken in process CPU time (time the kernel was actually on a core) as well as wall time, and the
+load average is reported next to them.
 """
 
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
-from numba import get_num_threads
+from numba import get_num_threads, set_num_threads
 
 from approxlab.render.envmap import EnvMap, equirect_texel_directions
 from approxlab.render.reference import shade_reference, shade_reference_numpy
@@ -30,13 +35,14 @@ def _map(height: int = 512) -> EnvMap:
     return EnvMap(sky + 50_000.0 * sun, name="bench-sun")
 
 
-def _rate(fn, samples: int, repeats: int) -> float:
+def _best(fn, repeats: int, clock=time.perf_counter) -> float:
+    """Shortest of ``repeats`` runs of ``fn``, in seconds of ``clock``."""
     best = np.inf
     for _ in range(repeats):
-        t = time.perf_counter()
+        t = clock()
         fn()
-        best = min(best, time.perf_counter() - t)
-    return samples / best
+        best = min(best, clock() - t)
+    return best
 
 
 def main() -> dict:
@@ -45,21 +51,33 @@ def main() -> dict:
     scene = sphere_scene(256, roughness)
     spp = 1024
     shade_reference(sphere_scene(8, roughness), env, spp=4)  # compile / load the cache
-    fast = _rate(lambda: shade_reference(scene, env, spp=spp), int(scene.mask.sum()) * spp, 2)
+    threads = get_num_threads()
+    load_before = os.getloadavg()[0]
+    fast = int(scene.mask.sum()) * spp / _best(lambda: shade_reference(scene, env, spp=spp), 3)
+    # Single thread on a smaller sphere (same per-sample work): wall and CPU time per sample.
+    one = sphere_scene(96, roughness)
+    n_one = int(one.mask.sum()) * spp
+    set_num_threads(1)
+    try:
+        wall_ns = _best(lambda: shade_reference(one, env, spp=spp), 3) / n_one * 1e9
+        cpu_ns = _best(lambda: shade_reference(one, env, spp=spp), 3, time.process_time)
+        cpu_ns *= 1e9 / n_one
+    finally:
+        set_num_threads(threads)
     small = sphere_scene(48, roughness)
     slow_spp = 256
-    slow = _rate(
-        lambda: shade_reference_numpy(small, env, spp=slow_spp),
-        int(small.mask.sum()) * slow_spp,
-        1,
-    )
+    slow_time = _best(lambda: shade_reference_numpy(small, env, spp=slow_spp), 1)
+    slow = int(small.mask.sum()) * slow_spp / slow_time
     return {
-        "numba_threads": get_num_threads(),
+        "numba_threads": threads,
         "numba_msamples_per_s": round(fast / 1e6, 2),
         "numpy_msamples_per_s": round(slow / 1e6, 3),
         "speedup_vs_numpy": round(fast / slow, 1),
         "target_msamples_per_s": 18.0,
         "fraction_of_target": round(fast / 1e6 / 18.0, 3),
+        "single_thread_ns_per_sample_wall": round(wall_ns, 1),
+        "single_thread_ns_per_sample_cpu": round(cpu_ns, 1),
+        "load_average_1min": [round(load_before, 2), round(os.getloadavg()[0], 2)],
     }
 
 

@@ -15,7 +15,8 @@ from approxlab.render.envmap import (
     world_to_zup,
     zup_to_world,
 )
-from approxlab.render.envsampling import EnvSampler
+from approxlab.render.envsampling import EnvSampler, guide_table
+from approxlab.render.reference import _guided_search, _search
 from approxlab.sphere import sobol_directions
 
 
@@ -97,6 +98,42 @@ def test_sampling_is_monotone_in_u():
     u0 = np.linspace(0, 1, 2001, endpoint=False)
     d = sampler.sample(np.stack([u0, np.full_like(u0, 0.37)], -1))
     assert np.all(np.diff(d[:, 1]) <= 1e-12)
+
+
+@pytest.mark.parametrize("cells", [1, 2, 16, 64])
+def test_guided_search_finds_the_same_bin(cells):
+    """The guide table only narrows the search: for every u the bin equals searchsorted's over
+    the whole CDF, including empty bins (repeated CDF values), u on a CDF value or on a cell
+    edge g / cells, and a last bin that extends to u -> 1."""
+    sampler = EnvSampler(_map(8, seed=6))
+    rng = np.random.default_rng(3)
+    cdfs = [sampler.row_cdf, *sampler.col_cdf]
+    for cdf in cdfs:
+        n = cdf.size - 1
+        guide = guide_table(cdf, cells)
+        u = np.concatenate(
+            [rng.random(300), cdf[:-1], np.arange(cells) / cells, [np.nextafter(1.0, 0.0)]]
+        )
+        expected = np.clip(np.searchsorted(cdf, u, side="right") - 1, 0, n - 1)
+        got = [_guided_search(cdf, guide, n, x) for x in u]
+        assert np.array_equal(got, expected)
+        assert all(_search(cdf, 0, n, x) == k for x, k in zip(u[:50], expected[:50], strict=True))
+    assert sampler.row_guide.dtype == np.int32 and sampler.col_guide.shape == (8, 3)
+    with pytest.raises(ApproxlabError, match="power of two"):
+        guide_table(sampler.row_cdf, 3)
+
+
+def test_texel_records_and_mis_pdf():
+    # The kernel's records hold the map's RGB unchanged and the pdf rounded to float32: the MIS
+    # weights' pdf, within float32 rounding (2^-24 relative) of the exact one.
+    env = _map(8, seed=7)
+    sampler = EnvSampler(env)
+    assert sampler.texel_records.dtype == np.float32
+    assert np.array_equal(sampler.texel_records[..., :3], env.pixels)
+    d = sobol_directions(4096, seed=2)
+    exact, rounded = sampler.pdf(d), sampler.mis_pdf(d)
+    assert np.array_equal(rounded, exact.astype(np.float32))
+    assert np.allclose(rounded, exact, rtol=2.0**-24, atol=0)
 
 
 def test_bad_input():

@@ -65,6 +65,19 @@ class EnvSampler:
         self._col_flat = (self.col_cdf + np.arange(h)[:, None]).ravel()
         #: cos theta at the row edges, (H + 1,): cos(pi i / H), theta measured from +y.
         self.cos_edges = np.cos(np.pi * np.arange(h + 1) / h)
+        #: Per texel (H, W, 4) float32: the map's RGB and the pdf rounded to float32, the one
+        #: record the reference kernel reads per sample (16 bytes, the four texels of a bilinear
+        #: lookup in two cache lines). The rounded pdf serves the MIS weights only
+        #: (:meth:`mis_pdf`).
+        self.texel_records = np.empty((h, w, 4), np.float32)
+        self.texel_records[..., :3] = env.pixels
+        self.texel_records[..., 3] = self.texel_pdf
+        #: Guide tables of the two inversions (H / 2 and W / 8 cells rounded up to powers of
+        #: two): (G + 1,) and (H, G + 1) int32, see :func:`guide_table`.
+        self.row_guide = guide_table(self.row_cdf, _pow2_at_least(max(1, h // 2)))
+        self.col_guide = np.stack(
+            [guide_table(c, _pow2_at_least(max(1, w // 8))) for c in self.col_cdf]
+        )
 
     def sample(self, u: Any) -> np.ndarray:
         """World directions (..., 3) for u in [0, 1)^2 of shape (..., 2)."""
@@ -88,10 +101,26 @@ class EnvSampler:
 
     def pdf(self, dirs: Any) -> np.ndarray:
         """Solid-angle pdf (...,) at world directions (..., 3)."""
-        u, v = direction_to_equirect(check_directions("dirs", dirs, owner="EnvSampler.pdf"))
-        row = np.minimum((v * self.height).astype(np.intp), self.height - 1)
-        col = np.minimum((u * self.width).astype(np.intp), self.width - 1)
-        return self.texel_pdf[row, col]
+        return self.texel_pdf[_texel_of(self, dirs, "EnvSampler.pdf")]
+
+    def mis_pdf(self, dirs: Any) -> np.ndarray:
+        """The pdf rounded to float32 (as float64), (...,), for MIS weights.
+
+        Multiple importance sampling stays unbiased for any weights that sum to 1 at every
+        direction (Veach 1997, sec. 9.2.2): the power heuristic evaluated with this p_e in both
+        techniques is such a partition of unity, while each technique still divides by its exact
+        pdf. Rounding moves the weights by ~1e-7 relative, which changes the variance by as
+        little, and halves the memory the reference kernel reads per lookup.
+        """
+        row, col = _texel_of(self, dirs, "EnvSampler.mis_pdf")
+        return self.texel_records[row, col, 3].astype(np.float64)
+
+
+def _texel_of(sampler: EnvSampler, dirs: Any, owner: str) -> tuple[np.ndarray, np.ndarray]:
+    u, v = direction_to_equirect(check_directions("dirs", dirs, owner=owner))
+    row = np.minimum((v * sampler.height).astype(np.intp), sampler.height - 1)
+    col = np.minimum((u * sampler.width).astype(np.intp), sampler.width - 1)
+    return row, col
 
 
 def _bilinear_texel_mean(lum: np.ndarray) -> np.ndarray:
@@ -113,6 +142,29 @@ def _cdf(weights: np.ndarray) -> np.ndarray:
     c /= c[-1]
     c[-1] = 1.0
     return c
+
+
+def guide_table(cdf: np.ndarray, cells: int) -> np.ndarray:
+    """Chen and Asau's guide table for inverting ``cdf`` (n + 1 entries): entry g (0..cells) is
+    the bin of the probability g / cells, min(n - 1, max{k : cdf[k] <= g / cells}).
+
+    For u in [g, g + 1) / cells the bin of u, min(n - 1, max{k : cdf[k] <= u}), lies in
+    [guide[g], guide[g + 1]] because both ends are monotone in the probability, so a search in
+    that range finds exactly the bin that a search over the whole CDF finds, in expected O(1)
+    steps (the range is short wherever u is likely). ``cells`` is a power of two so that
+    g = floor(u cells) is exact, hence g / cells <= u.
+    """
+    if cells < 1 or cells & (cells - 1):
+        raise ApproxlabError(
+            f"The 'cells' parameter of guide_table must be a power of two; got {cells}."
+        )
+    n = cdf.size - 1
+    k = np.searchsorted(cdf, np.arange(cells + 1) / cells, side="right") - 1
+    return np.clip(k, 0, n - 1).astype(np.int32)
+
+
+def _pow2_at_least(n: int) -> int:
+    return 1 << max(0, int(n - 1).bit_length())
 
 
 def _invert(cdf: np.ndarray, u: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:

@@ -9,9 +9,12 @@ and adds
 
 with the power heuristic w_b = p_b^2 / (p_b^2 + p_e^2), w_e = 1 - w_b at the same direction (or
 the balance heuristic p_b / (p_b + p_e)); ``mis="none"`` keeps only the VNDF technique
-(w_b = 1). Both techniques cover every direction the lobe reaches, so the mean of Y is unbiased;
-f / p_b = F G2 / G1(v) is bounded by 1, and the emitter technique resolves a small sun, which VNDF
-sampling alone finds only by chance. Here f is the project's lobe (BRDF times cosine, F = 1 or
+(w_b = 1). Both techniques cover every direction the lobe reaches, so the mean of Y is
+unbiased; f / p_b = F G2 / G1(v) is bounded by 1, and the emitter technique resolves a small sun,
+which VNDF sampling alone finds only by chance. The weights take p_e rounded to float32
+(:meth:`EnvSampler.mis_pdf`) in both techniques, so they still sum to 1 at every direction, and
+each technique divides by its exact pdf: unbiased as before, with less memory per lookup.
+Here f is the project's lobe (BRDF times cosine, F = 1 or
 Schlick's F(v.h) per RGB channel) and L the env map's bilinear lookup in the world direction
 frame.T @ l.
 
@@ -28,7 +31,15 @@ formula has the right expectation for the per-sample variance, while the mean's 
 below it (scrambled nets do no worse than Monte Carlo on such integrands), i.e. it is a
 conservative error bar.
 
-The hot loop is one numba kernel, parallel over pixels; :func:`shade_reference_numpy` computes the
+The hot loop is one numba kernel, parallel over pixels with dynamic scheduling (chunks of
+``_CHUNK`` pixels, so that on a shared machine a descheduled thread does not hold up the render).
+Each pixel runs its samples in batches of ``_BATCH`` through four stages: VNDF directions,
+their map lookups, emitter directions, their lookups. The lookup stages do nothing but
+independent loads, so their cache misses overlap; per sample they read one 16-byte texel record
+(RGB and the float32 pdf, :attr:`EnvSampler.texel_records`) per bilinear tap. Emitter sampling
+narrows its two binary searches with guide tables (:func:`envsampling.guide_table`: the same bins,
+in expected O(1) steps), and sin/cos/atan2/acos come from :mod:`.kernelmath` (branch-free
+Cephes polynomials, within 1e-15 of libm). :func:`shade_reference_numpy` computes the
 same estimator from the same points with the vectorized numpy references (:mod:`references.ggx`,
 :mod:`references.sampling`, :meth:`EnvMap.lookup`, :class:`EnvSampler`) and is the cross-check
 and the benchmark's baseline.
@@ -40,7 +51,7 @@ from dataclasses import dataclass, field
 from functools import cache
 
 import numpy as np
-from numba import njit, prange
+from numba import njit, parallel_chunksize, prange
 from scipy.stats import qmc
 
 from ..errors import ApproxlabError, check_choice, check_positive_int
@@ -48,6 +59,7 @@ from ..references.ggx import G2_KINDS, lobe
 from ..references.sampling import pdf_vndf, sample_vndf
 from .envmap import EnvMap
 from .envsampling import EnvSampler
+from .kernelmath import atan2, sincos_2pi
 from .scenes import Scene
 
 MIS_HEURISTICS = ("power", "balance", "none")
@@ -197,9 +209,9 @@ def _vndf_normal(vx, vy, vz, alpha, u0, u1):  # pragma: no cover - compiled
     # t2_axis = s x (ax, ay, 0)
     bx, by, bz = -sz * ay, sz * ax, sx * ay - sy * ax
     r = np.sqrt(u0)
-    phi = 2.0 * np.pi * u1
-    t1 = r * np.cos(phi)
-    t2 = r * np.sin(phi)
+    sin_phi, cos_phi = sincos_2pi(u1)
+    t1 = r * cos_phi
+    t2 = r * sin_phi
     s = 0.5 * (1.0 + sz)
     t2 = (1.0 - s) * np.sqrt(max(0.0, 1.0 - t1 * t1)) + s * t2
     t3 = np.sqrt(max(0.0, 1.0 - t1 * t1 - t2 * t2))
@@ -235,10 +247,17 @@ def _lobe_pdf(vx, vy, vz, lx, ly, lz, a2, separable):  # pragma: no cover - comp
     return f, pdf, vdoth
 
 
+#: Samples per batch: each pixel's samples go through the kernel's stages a batch at a time.
+_BATCH = 64
+#: Pixels per dynamically scheduled chunk of the parallel loop.
+_CHUNK = 64
+
+
 @njit(cache=True, inline="always")
-def _bilinear(tex, u, v, out):  # pragma: no cover - compiled
-    """EnvMap.lookup at (u, v): bilinear between texel centres, periodic in u, clamped in v."""
-    h, w = tex.shape[0], tex.shape[1]
+def _bilinear(rec, u, v, out):  # pragma: no cover - compiled
+    """EnvMap.lookup at (u, v) from the texel records (RGB in channels 0-2): bilinear between
+    texel centres, periodic in u, clamped in v."""
+    h, w = rec.shape[0], rec.shape[1]
     x = u * w - 0.5
     y = min(max(v * h - 0.5, 0.0), h - 1.0)
     x0 = np.floor(x)
@@ -249,18 +268,19 @@ def _bilinear(tex, u, v, out):  # pragma: no cover - compiled
     j0 = int(x0) % w
     j1 = (j0 + 1) % w
     for c in range(3):
-        top = tex[i0, j0, c] * (1.0 - fx) + tex[i0, j1, c] * fx
-        bottom = tex[i1, j0, c] * (1.0 - fx) + tex[i1, j1, c] * fx
+        top = rec[i0, j0, c] * (1.0 - fx) + rec[i0, j1, c] * fx
+        bottom = rec[i1, j0, c] * (1.0 - fx) + rec[i1, j1, c] * fx
         out[c] = top * (1.0 - fy) + bottom * fy
 
 
 @njit(cache=True, inline="always")
 def _equirect(dx, dy, dz):  # pragma: no cover - compiled
-    """(u, v) of a unit world direction (envmap.direction_to_equirect)."""
-    u = 0.5 + np.arctan2(dx, -dz) / (2.0 * np.pi)
+    """(u, v) of a world direction (envmap.direction_to_equirect); acos(d_y / |d|) is taken as
+    atan2(sqrt(d_x^2 + d_z^2), d_y), equal and better conditioned near the poles."""
+    u = 0.5 + atan2(dx, -dz) / (2.0 * np.pi)
     if u >= 1.0:
         u -= 1.0
-    return u, np.arccos(min(max(dy, -1.0), 1.0)) / np.pi
+    return u, atan2(np.sqrt(dx * dx + dz * dz), dy) / np.pi
 
 
 @njit(cache=True, inline="always")
@@ -276,6 +296,22 @@ def _search(cdf, lo, hi, x):  # pragma: no cover - compiled
 
 
 @njit(cache=True, inline="always")
+def _guided_search(cdf, guide, n, x):  # pragma: no cover - compiled
+    """_search(cdf, 0, n, x) for x in [0, 1), narrowed by a guide table (envsampling.guide_table):
+    the same bin in expected O(1) steps. guide.size - 1 is a power of two, so g is exact."""
+    g = int(x * (guide.shape[0] - 1))
+    return _search(cdf, guide[g], min(guide[g + 1] + 1, n), x)
+
+
+@njit(cache=True, inline="always")
+def _schlick(f0, vdoth, c):  # pragma: no cover - compiled
+    """Schlick's F(v.h) for channel c."""
+    m = 1.0 - min(max(vdoth, 0.0), 1.0)
+    m2 = m * m
+    return f0[c] + (1.0 - f0[c]) * (m2 * m2 * m)
+
+
+@njit(cache=True, inline="always")
 def _heuristic(p_this, p_other, code):  # pragma: no cover - compiled
     if code == 0:
         return 1.0
@@ -285,90 +321,133 @@ def _heuristic(p_this, p_other, code):  # pragma: no cover - compiled
     return a / (a + b)
 
 
-@njit(cache=True, parallel=True, fastmath=False)
+@njit(cache=True)
+def _bsdf_stage(R, vx, vy, vz, alpha, a2, separable, points, k0, n, pixel, seed, seeds,
+                sampler, ok, ratio, pdf, eu, ev, vdoth):  # fmt: skip  # pragma: no cover
+    """VNDF directions of samples k0 .. k0 + n - 1: validity, f / p_b, p_b, equirect (u, v) of
+    the world direction and v.h. Arithmetic only, no memory traffic beyond the sample points."""
+    for t in range(n):
+        u0 = _uniform(points, k0 + t, 0, pixel, seed, seeds, sampler)
+        u1 = _uniform(points, k0 + t, 1, pixel, seed, seeds, sampler)
+        hx, hy, hz = _vndf_normal(vx, vy, vz, alpha, u0, u1)
+        vh = vx * hx + vy * hy + vz * hz
+        lx, ly, lz = 2.0 * vh * hx - vx, 2.0 * vh * hy - vy, 2.0 * vh * hz - vz
+        f, pb, vdoth[t] = _lobe_pdf(vx, vy, vz, lx, ly, lz, a2, separable)
+        ok[t] = lz > 0.0 and pb > 0.0 and f > 0.0
+        ratio[t] = f / pb if ok[t] else 0.0
+        pdf[t] = pb
+        wx = R[0, 0] * lx + R[1, 0] * ly + R[2, 0] * lz
+        wy = R[0, 1] * lx + R[1, 1] * ly + R[2, 1] * lz
+        wz = R[0, 2] * lx + R[1, 2] * ly + R[2, 2] * lz
+        eu[t], ev[t] = _equirect(wx, wy, wz)
+
+
+@njit(cache=True)
+def _emitter_stage(R, vx, vy, vz, a2, separable, row_cdf, col_cdf, row_guide, col_guide,
+                   cos_edges, texel_pdf, points, k0, n, pixel, seed, seeds, sampler, ok, ratio,
+                   pdf, eu, ev, vdoth, row, col):  # fmt: skip  # pragma: no cover
+    """Emitter directions (envsampling.EnvSampler.sample) of samples k0 .. k0 + n - 1: validity,
+    f / p_e, p_b, equirect (u, v), v.h and the sampled texel."""
+    h, w = row_cdf.shape[0] - 1, col_cdf.shape[1] - 1
+    for t in range(n):
+        u2 = _uniform(points, k0 + t, 2, pixel, seed, seeds, sampler)
+        u3 = _uniform(points, k0 + t, 3, pixel, seed, seeds, sampler)
+        i = _guided_search(row_cdf, row_guide, h, u2)
+        lo, hi = row_cdf[i], row_cdf[i + 1]
+        t0 = min(max((u2 - lo) / (hi - lo), 0.0), 1.0) if hi > lo else 0.0
+        j = _guided_search(col_cdf[i], col_guide[i], w, u3)
+        lo, hi = col_cdf[i, j], col_cdf[i, j + 1]
+        t1 = min(max((u3 - lo) / (hi - lo), 0.0), 1.0) if hi > lo else 0.0
+        ct = cos_edges[i] + t0 * (cos_edges[i + 1] - cos_edges[i])
+        st = np.sqrt(max(0.0, 1.0 - ct * ct))
+        eu[t] = (j + t1) / w
+        ev[t] = atan2(st, ct) / np.pi  # acos(ct) / pi
+        sin_phi, cos_phi = sincos_2pi(eu[t] - 0.5)
+        wx, wy, wz = st * sin_phi, ct, -st * cos_phi
+        lx = R[0, 0] * wx + R[0, 1] * wy + R[0, 2] * wz
+        ly = R[1, 0] * wx + R[1, 1] * wy + R[1, 2] * wz
+        lz = R[2, 0] * wx + R[2, 1] * wy + R[2, 2] * wz
+        pe = texel_pdf[i, j]
+        f, pdf[t], vdoth[t] = _lobe_pdf(vx, vy, vz, lx, ly, lz, a2, separable)
+        ok[t] = lz > 0.0 and pe > 0.0 and f > 0.0
+        ratio[t] = f / pe if ok[t] else 0.0
+        row[t], col[t] = i, j
+
+
+@njit(cache=True)
+def _shade_stage(rec, f0, use_f0, heuristic, bsdf, n, ok, ratio, pdf, eu, ev, vdoth, row, col,
+                 y):  # fmt: skip  # pragma: no cover - compiled
+    """Adds each valid sample's MIS-weighted L f / p (x Schlick's F) to y (n, 3): the stage that
+    reads the map, one independent lookup per sample so that their cache misses overlap.
+
+    The weights take both pdfs at the sample's texel, p_e from the records' float32 copy (the
+    BSDF technique's texel from (u, v), the emitter's the sampled one), p_b exact."""
+    h, w = rec.shape[0], rec.shape[1]
+    rad = np.empty(3)
+    for t in range(n):
+        if not ok[t]:
+            continue
+        if bsdf:
+            i, j = min(int(ev[t] * h), h - 1), min(int(eu[t] * w), w - 1)
+        else:
+            i, j = row[t], col[t]
+        pe = np.float64(rec[i, j, 3])
+        if bsdf:
+            weight = _heuristic(pdf[t], pe, heuristic) * ratio[t]
+        else:
+            weight = _heuristic(pe, pdf[t], heuristic) * ratio[t]
+        _bilinear(rec, eu[t], ev[t], rad)
+        for c in range(3):
+            y[t, c] += rad[c] * (weight * _schlick(f0, vdoth[t], c) if use_f0 else weight)
+
+
+@njit(cache=True, parallel=True)
 def _reference_kernel(
-    frames, views, pixels, alpha, f0, use_f0, separable, tex, texel_pdf, row_cdf, col_cdf,
-    cos_edges, points, spp, seed, sampler, heuristic, mean, var,
+    frames, views, pixels, alpha, f0, use_f0, separable, rec, texel_pdf, row_cdf, col_cdf,
+    row_guide, col_guide, cos_edges, points, spp, seed, sampler, heuristic, mean, var,
 ):  # fmt: skip  # pragma: no cover - compiled
-    h, w = tex.shape[0], tex.shape[1]
+    """Per pixel, batches of _BATCH samples through the stages: BSDF directions, their lookups,
+    emitter directions, their lookups; then the running sums of Y and Y^2."""
     a2 = alpha * alpha
-    two_pi = 2.0 * np.pi
     for p in prange(frames.shape[0]):
         R = frames[p]
         vx, vy, vz = views[p, 0], views[p, 1], views[p, 2]
-        rad = np.empty(3)
+        pixel = pixels[p]
         seeds = np.empty(4, np.int64)
-        _pixel_seeds(seed, pixels[p], seeds)
+        _pixel_seeds(seed, pixel, seeds)
+        ok = np.empty(_BATCH, np.bool_)
+        ratio, pdf = np.empty(_BATCH), np.empty(_BATCH)
+        eu, ev, vdoth = np.empty(_BATCH), np.empty(_BATCH), np.empty(_BATCH)
+        row, col = np.empty(_BATCH, np.int64), np.empty(_BATCH, np.int64)
+        y = np.empty((_BATCH, 3))
         s1 = np.zeros(3)
         s2 = np.zeros(3)
         if vz <= 0.0:
-            for c in range(3):
+            spp_here = 0
+        else:
+            spp_here = spp
+        for k0 in range(0, spp_here, _BATCH):
+            n = min(_BATCH, spp - k0)
+            y[:n] = 0.0
+            _bsdf_stage(R, vx, vy, vz, alpha, a2, separable, points, k0, n, pixel, seed, seeds,
+                        sampler, ok, ratio, pdf, eu, ev, vdoth)  # fmt: skip
+            _shade_stage(rec, f0, use_f0, heuristic, True, n, ok, ratio, pdf, eu, ev, vdoth,
+                         row, col, y)  # fmt: skip
+            if heuristic != 0:
+                _emitter_stage(R, vx, vy, vz, a2, separable, row_cdf, col_cdf, row_guide,
+                               col_guide, cos_edges, texel_pdf, points, k0, n, pixel, seed,
+                               seeds, sampler, ok, ratio, pdf, eu, ev, vdoth, row, col)  # fmt: skip
+                _shade_stage(rec, f0, use_f0, heuristic, False, n, ok, ratio, pdf, eu, ev,
+                             vdoth, row, col, y)  # fmt: skip
+            for t in range(n):
+                for c in range(3):
+                    s1[c] += y[t, c]
+                    s2[c] += y[t, c] * y[t, c]
+        for c in range(3):
+            if vz <= 0.0:
                 mean[p, c] = 0.0
                 var[p, c] = 0.0
-            continue
-        for k in range(spp):
-            y0 = y1 = y2 = 0.0
-            # --- BSDF technique: l from the visible normals
-            u0 = _uniform(points, k, 0, pixels[p], seed, seeds, sampler)
-            u1 = _uniform(points, k, 1, pixels[p], seed, seeds, sampler)
-            hx, hy, hz = _vndf_normal(vx, vy, vz, alpha, u0, u1)
-            vh = vx * hx + vy * hy + vz * hz
-            lx, ly, lz = 2.0 * vh * hx - vx, 2.0 * vh * hy - vy, 2.0 * vh * hz - vz
-            if lz > 0.0:
-                f, pb, vdoth = _lobe_pdf(vx, vy, vz, lx, ly, lz, a2, separable)
-                if pb > 0.0 and f > 0.0:
-                    wx = R[0, 0] * lx + R[1, 0] * ly + R[2, 0] * lz
-                    wy = R[0, 1] * lx + R[1, 1] * ly + R[2, 1] * lz
-                    wz = R[0, 2] * lx + R[1, 2] * ly + R[2, 2] * lz
-                    eu, ev = _equirect(wx, wy, wz)
-                    pe = 0.0
-                    if heuristic != 0:
-                        pe = texel_pdf[min(int(ev * h), h - 1), min(int(eu * w), w - 1)]
-                    weight = _heuristic(pb, pe, heuristic) * f / pb
-                    _bilinear(tex, eu, ev, rad)
-                    fc = (1.0 - min(max(vdoth, 0.0), 1.0)) ** 5
-                    for c in range(3):
-                        fr = f0[c] + (1.0 - f0[c]) * fc if use_f0 else 1.0
-                        rad[c] *= weight * fr
-                    y0, y1, y2 = rad[0], rad[1], rad[2]
-            # --- emitter technique: l from the map's luminance (envsampling.EnvSampler.sample)
-            if heuristic != 0:
-                u2 = _uniform(points, k, 2, pixels[p], seed, seeds, sampler)
-                u3 = _uniform(points, k, 3, pixels[p], seed, seeds, sampler)
-                i = _search(row_cdf, 0, h, u2)
-                lo, hi = row_cdf[i], row_cdf[i + 1]
-                t0 = min(max((u2 - lo) / (hi - lo), 0.0), 1.0) if hi > lo else 0.0
-                j = _search(col_cdf[i], 0, w, u3)
-                lo, hi = col_cdf[i, j], col_cdf[i, j + 1]
-                t1 = min(max((u3 - lo) / (hi - lo), 0.0), 1.0) if hi > lo else 0.0
-                ct = cos_edges[i] + t0 * (cos_edges[i + 1] - cos_edges[i])
-                st = np.sqrt(max(0.0, 1.0 - ct * ct))
-                eu = (j + t1) / w
-                phi = two_pi * (eu - 0.5)
-                wx, wy, wz = st * np.sin(phi), ct, -st * np.cos(phi)
-                lz = R[2, 0] * wx + R[2, 1] * wy + R[2, 2] * wz
-                pe = texel_pdf[i, j]
-                if lz > 0.0 and pe > 0.0:
-                    lx = R[0, 0] * wx + R[0, 1] * wy + R[0, 2] * wz
-                    ly = R[1, 0] * wx + R[1, 1] * wy + R[1, 2] * wz
-                    f, pb, vdoth = _lobe_pdf(vx, vy, vz, lx, ly, lz, a2, separable)
-                    if f > 0.0:
-                        weight = _heuristic(pe, pb, heuristic) * f / pe
-                        _bilinear(tex, eu, np.arccos(min(max(ct, -1.0), 1.0)) / np.pi, rad)
-                        fc = (1.0 - min(max(vdoth, 0.0), 1.0)) ** 5
-                        for c in range(3):
-                            fr = f0[c] + (1.0 - f0[c]) * fc if use_f0 else 1.0
-                            rad[c] *= weight * fr
-                        y0 += rad[0]
-                        y1 += rad[1]
-                        y2 += rad[2]
-            s1[0] += y0
-            s1[1] += y1
-            s1[2] += y2
-            s2[0] += y0 * y0
-            s2[1] += y1 * y1
-            s2[2] += y2 * y2
-        for c in range(3):
+                continue
             m = s1[c] / spp
             mean[p, c] = m
             if spp > 1:
@@ -436,11 +515,13 @@ def shade_reference(
     f0 = np.zeros(3) if scene.f0 is None else np.asarray(scene.f0, dtype=np.float64)
     mean = np.empty((flat.size, 3))
     var = np.empty((flat.size, 3))
-    _reference_kernel(
-        frames, views, flat, scene.alpha, f0, scene.f0 is not None, g2 == "separable",
-        env.pixels, es.texel_pdf, es.row_cdf, es.col_cdf, es.cos_edges, _sobol_points(spp),
-        spp, seed, _SAMPLER_CODE[sampler], _HEURISTIC_CODE[mis], mean, var,
-    )  # fmt: skip
+    with parallel_chunksize(_CHUNK):
+        _reference_kernel(
+            frames, views, flat, scene.alpha, f0, scene.f0 is not None, g2 == "separable",
+            es.texel_records, es.texel_pdf, es.row_cdf, es.col_cdf, es.row_guide, es.col_guide,
+            es.cos_edges, _sobol_points(spp), spp, seed, _SAMPLER_CODE[sampler],
+            _HEURISTIC_CODE[mis], mean, var,
+        )  # fmt: skip
     return ReferenceRender(
         image=_unflatten(scene, flat, mean),
         variance=_unflatten(scene, flat, var),
@@ -507,12 +588,14 @@ def _technique(v, l, lw, env, es, alpha, g2, f0, mis, which):
     directions ``l`` = world directions ``lw``."""
     fF = lobe(v, l, alpha, g2=g2)
     pb = pdf_vndf(v, l, alpha)
-    pe = es.pdf(lw) if mis != "none" else np.zeros_like(pb)
-    p_this, p_other = (pb, pe) if which == 0 else (pe, pb)
+    # Weights from the float32 p_e (EnvSampler.mis_pdf), division by the exact pdf.
+    pe_w = es.mis_pdf(lw) if mis != "none" else np.zeros_like(pb)
+    p_this = pb if which == 0 else es.pdf(lw)
+    w_this, w_other = (pb, pe_w) if which == 0 else (pe_w, pb)
     k = _HEURISTIC_CODE[mis]
     ok = (l[..., 2] > 0) & (fF > 0) & (p_this > 0)
     with np.errstate(invalid="ignore", divide="ignore"):
-        weight = np.ones_like(pb) if k == 0 else p_this**k / (p_this**k + p_other**k)
+        weight = np.ones_like(pb) if k == 0 else w_this**k / (w_this**k + w_other**k)
         ratio = np.where(ok, weight * fF / p_this, 0.0)
     out = env.lookup(lw) * ratio[..., None]
     if f0 is not None:
