@@ -15,26 +15,25 @@ import xarray as xr
 from .domain import ibl_domain
 from .errors import check_choice, check_positive_int
 from .references import integrals
-from .references.ggx import alpha_from_roughness
+from .references.ggx import G2_KINDS, alpha_from_roughness
 from .tables import tabulate
 
-G2_KINDS = ("height-correlated", "separable")
-
-
-def _by_rows(
-    fn: Callable[..., dict[str, np.ndarray]], progress: Callable[[], None] | None
-) -> Callable[..., dict[str, np.ndarray]]:
-    """Evaluate ``fn`` one roughness row at a time so that long tabulations show progress."""
-
-    def rows(roughness: np.ndarray, cos_theta: np.ndarray) -> dict[str, np.ndarray]:
-        parts: list[dict[str, np.ndarray]] = []
-        for i in range(roughness.shape[0]):
-            parts.append(fn(roughness[i], cos_theta[i]))
-            if progress is not None:
-                progress()
-        return {k: np.stack([p[k] for p in parts]) for k in parts[0]}
-
-    return rows
+#: quantity -> (its integral as (mu, alpha, **settings) -> dict of arrays, variable attributes)
+QUANTITIES: dict[str, tuple[Callable[..., dict[str, np.ndarray]], dict[str, dict[str, str]]]] = {
+    "albedo": (
+        lambda mu, alpha, **kw: {"albedo": integrals.albedo(mu, alpha, **kw)},
+        {"albedo": {"long_name": "directional albedo of the GGX lobe, F = 1"}},
+    ),
+    "dfg": (
+        lambda mu, alpha, **kw: dict(
+            zip(("scale", "bias"), integrals.dfg(mu, alpha, **kw), strict=True)
+        ),
+        {
+            "scale": {"long_name": "split-sum scale (multiplies f0)"},
+            "bias": {"long_name": "split-sum bias"},
+        },
+    ),
+}
 
 
 def check_acquire_args(roughness_size: int, cos_size: int, samples: int, g2: str) -> None:
@@ -45,7 +44,8 @@ def check_acquire_args(roughness_size: int, cos_size: int, samples: int, g2: str
     check_choice("g2", g2, G2_KINDS, owner="acquire")
 
 
-def acquire_albedo(
+def acquire(
+    quantity: str,
     roughness_size: int = 32,
     cos_size: int = 32,
     *,
@@ -56,59 +56,40 @@ def acquire_albedo(
     cache_dir: str | os.PathLike[str] | None = None,
     progress: Callable[[], None] | None = None,
 ) -> xr.Dataset:
-    """E(mu, alpha) = integral of the GGX lobe (F = 1) over the sphere, per cell."""
+    """Tabulate ``quantity`` ('albedo' or 'dfg') over the standard IBL domain, one roughness row
+    at a time (``progress()`` is called after each row); cached by its config's hash."""
+    check_choice("quantity", quantity, QUANTITIES, owner="acquire")
     check_acquire_args(roughness_size, cos_size, samples, g2)
+    integral, attrs = QUANTITIES[quantity]
 
-    def row(roughness: np.ndarray, cos_theta: np.ndarray) -> dict[str, np.ndarray]:
-        e = integrals.albedo(
-            cos_theta, alpha_from_roughness(roughness), samples=samples, g2=g2, seed=seed
-        )
-        return {"albedo": e}
+    def rows(roughness: np.ndarray, cos_theta: np.ndarray) -> dict[str, np.ndarray]:
+        parts = []
+        for i in range(roughness.shape[0]):
+            alpha = alpha_from_roughness(roughness[i])
+            parts.append(integral(cos_theta[i], alpha, samples=samples, g2=g2, seed=seed))
+            if progress is not None:
+                progress()
+        return {k: np.stack([p[k] for p in parts]) for k in parts[0]}
 
-    config = {"quantity": "albedo", "samples": samples, "g2": g2, "seed": seed}
-    ds = tabulate(
-        _by_rows(row, progress),
+    config = {"quantity": quantity, "samples": samples, "g2": g2, "seed": seed}
+    return tabulate(
+        rows,
         ibl_domain(roughness_size, cos_size),
         config,
         path=path,
         cache_dir=cache_dir,
-        name="albedo",
-        var_attrs={"albedo": {"long_name": "directional albedo of the GGX lobe, F = 1"}},
+        name=quantity,
+        var_attrs=attrs,
     )
-    return ds
 
 
-def acquire_dfg(
-    roughness_size: int = 32,
-    cos_size: int = 32,
-    *,
-    samples: int = 4096,
-    g2: str = "height-correlated",
-    seed: int = 0,
-    path: str | os.PathLike[str] | None = None,
-    cache_dir: str | os.PathLike[str] | None = None,
-    progress: Callable[[], None] | None = None,
-) -> xr.Dataset:
-    """The split-sum pair: integral of f * F_schlick(f0) = f0 * scale + bias, per cell."""
-    check_acquire_args(roughness_size, cos_size, samples, g2)
+def acquire_albedo(*args, **kwargs) -> xr.Dataset:
+    """E(mu, alpha) = integral of the GGX lobe (F = 1) over the sphere, per cell (variable
+    ``albedo``); the arguments of :func:`acquire`."""
+    return acquire("albedo", *args, **kwargs)
 
-    def row(roughness: np.ndarray, cos_theta: np.ndarray) -> dict[str, np.ndarray]:
-        scale, bias = integrals.dfg(
-            cos_theta, alpha_from_roughness(roughness), samples=samples, g2=g2, seed=seed
-        )
-        return {"scale": scale, "bias": bias}
 
-    config = {"quantity": "dfg", "samples": samples, "g2": g2, "seed": seed}
-    ds = tabulate(
-        _by_rows(row, progress),
-        ibl_domain(roughness_size, cos_size),
-        config,
-        path=path,
-        cache_dir=cache_dir,
-        name="dfg",
-        var_attrs={
-            "scale": {"long_name": "split-sum scale (multiplies f0)"},
-            "bias": {"long_name": "split-sum bias"},
-        },
-    )
-    return ds
+def acquire_dfg(*args, **kwargs) -> xr.Dataset:
+    """The split-sum pair, integral of f * F_schlick(f0) = f0 * scale + bias, per cell
+    (variables ``scale`` and ``bias``); the arguments of :func:`acquire`."""
+    return acquire("dfg", *args, **kwargs)

@@ -1,4 +1,4 @@
-"""``approxlab acquire``: tabulate an existing model over (roughness, cos_theta)."""
+"""``approxlab acquire albedo|dfg``: tabulate an existing model over (roughness, cos_theta)."""
 
 from __future__ import annotations
 
@@ -15,59 +15,44 @@ _SAMPLES = typer.Option("--samples", help="QMC samples (VNDF importance sampling
 _G2 = typer.Option("--g2", help="Smith masking-shadowing: height-correlated or separable.")
 _SEED = typer.Option("--seed", help="Seed of the scrambled Sobol point set.")
 
+HELP = {
+    "albedo": "Directional albedo E(mu, alpha) of the GGX lobe (F = 1): variable `albedo`.",
+    "dfg": "Split-sum DFG pair: variables `scale` and `bias` (int f F = f0 scale + bias).",
+}
+
+
+def _command(quantity: str):
+    def command(
+        out: Annotated[Path, typer.Option("--out", help="Output NetCDF file.")],
+        roughness_size: Annotated[int, _RSIZE] = 32,
+        cos_size: Annotated[int, _CSIZE] = 32,
+        samples: Annotated[int, _SAMPLES] = 4096,
+        g2: Annotated[str, _G2] = "height-correlated",
+        seed: Annotated[int, _SEED] = 0,
+    ) -> None:
+        from ..acquire import acquire, check_acquire_args
+
+        check_acquire_args(roughness_size, cos_size, samples, g2)
+        with progress_bar() as bar:
+            task = bar.add_task(quantity, total=roughness_size)
+            acquire(
+                quantity,
+                roughness_size,
+                cos_size,
+                samples=samples,
+                g2=g2,
+                seed=seed,
+                path=out,
+                progress=lambda: bar.advance(task),
+            )
+        typer.echo(str(out))
+
+    command.__doc__ = HELP[quantity]
+    return command
+
 
 def register(app: typer.Typer) -> None:
     acquire = typer.Typer(help="Tabulate an existing model (the ground truth to approximate).")
     app.add_typer(acquire, name="acquire")
-
-    @acquire.command("albedo")
-    def albedo_cmd(
-        out: Annotated[Path, typer.Option("--out", help="Output NetCDF file.")],
-        roughness_size: Annotated[int, _RSIZE] = 32,
-        cos_size: Annotated[int, _CSIZE] = 32,
-        samples: Annotated[int, _SAMPLES] = 4096,
-        g2: Annotated[str, _G2] = "height-correlated",
-        seed: Annotated[int, _SEED] = 0,
-    ) -> None:
-        """Directional albedo E(mu, alpha) of the GGX lobe (F = 1): variable `albedo`."""
-        from ..acquire import acquire_albedo, check_acquire_args
-
-        check_acquire_args(roughness_size, cos_size, samples, g2)
-        with progress_bar() as bar:
-            task = bar.add_task("albedo", total=roughness_size)
-            acquire_albedo(
-                roughness_size,
-                cos_size,
-                samples=samples,
-                g2=g2,
-                seed=seed,
-                path=out,
-                progress=lambda: bar.advance(task),
-            )
-        typer.echo(str(out))
-
-    @acquire.command("dfg")
-    def dfg_cmd(
-        out: Annotated[Path, typer.Option("--out", help="Output NetCDF file.")],
-        roughness_size: Annotated[int, _RSIZE] = 32,
-        cos_size: Annotated[int, _CSIZE] = 32,
-        samples: Annotated[int, _SAMPLES] = 4096,
-        g2: Annotated[str, _G2] = "height-correlated",
-        seed: Annotated[int, _SEED] = 0,
-    ) -> None:
-        """Split-sum DFG pair: variables `scale` and `bias` (int f F = f0 scale + bias)."""
-        from ..acquire import acquire_dfg, check_acquire_args
-
-        check_acquire_args(roughness_size, cos_size, samples, g2)
-        with progress_bar() as bar:
-            task = bar.add_task("dfg", total=roughness_size)
-            acquire_dfg(
-                roughness_size,
-                cos_size,
-                samples=samples,
-                g2=g2,
-                seed=seed,
-                path=out,
-                progress=lambda: bar.advance(task),
-            )
-        typer.echo(str(out))
+    for quantity in HELP:
+        acquire.command(quantity)(_command(quantity))
