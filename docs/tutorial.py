@@ -128,8 +128,8 @@ plt.show()
 # The talk's first picture: the lobe itself, in the plane of incidence (`approxlab.viz.polar`).
 # The normal points up, the view is the dotted line on the right, and the lobe lies around the
 # mirror direction on the left. Towards grazing the lobe gets anisotropic, stretched in the plane
-# of incidence relative to across it (reflection maps a tilt d of the half vector to 2 d in the
-# plane but to 2 cos(theta_h) d across it: the elongated highlights of wet roads), and its peak
+# of incidence relative to across it (reflection about h = n maps a tilt d of the half vector to
+# 2 d in the plane but to 2 mu d across it: the elongated highlights of wet roads), and its peak
 # moves off the mirror direction towards the normal, pulled down by the cosine and the masking. A
 # single isotropic lobe on the mirror direction cannot follow either. (The plot's angle is
 # positive on the view's side; the models below measure their `angle` positive on the reflection
@@ -286,8 +286,8 @@ polar_plot(
 plt.show()
 
 # %% [markdown]
-# The four combined lobes follow the stretched lobe much better than one SG: that is the talk's
-# argument for the combined model.
+# The four combined lobes follow the stretched lobe better than one SG (compare the errors
+# above): that is the talk's argument for the combined model.
 #
 # ## 5. Sweep the domain
 #
@@ -513,14 +513,16 @@ print(form.glsl(refit.x, function="dfgCourseNotes"))
 #
 # Next steps:
 #
-# - **Fit your own config**: `approxlab fit ggx-combined-equal-energy --preset quick --out
-#   out/fit` runs one built-in config (see `src/approxlab/cases/configs/*.toml` for the format:
-#   `[domain.*]`, `[reference]`, `[model]`, `[objective]`, `[optimizer]`, `[starts]`);
+# - **Fit your own config**: `approxlab fit ggx-combined-free --preset quick --out out/fit` runs
+#   one built-in config (see `src/approxlab/cases/configs/*.toml` for the format: `[domain.*]`,
+#   `[reference]`, `[model]`, `[objective]`, `[optimizer]`, `[starts]`);
 #   `approxlab fit my-config.toml --out out/mine` runs yours, checkpointed and resumable
 #   (`--resume`), on local processes or a Dask cluster (`--scheduler`).
 # - **Export**: `approxlab export out/fit/table.nc --format glsl --out lobe.glsl` writes the
 #   shader and its LUT (`--format hlsl`, or the LUT alone as exr, dds, png or a C header);
-#   see `docs/export.md`.
+#   see `docs/export.md`. An equal-energy table also needs its albedo LUT, as in section 6; the
+#   main job's tables (`tables/<variant>.nc` in its output folder) carry it, and its `export/`
+#   folder already holds every variant's shader.
 # - **The DFG case** (`approxlab run dfg --preset quick`, `docs/dfg.md`): the published closed
 #   forms of section 7 compared, refitted, and searched for by symbolic regression
 #   (`approxlab discover`).
