@@ -17,6 +17,8 @@ import sys
 import time
 from pathlib import Path
 
+import nbclient
+import nbformat
 import numpy as np
 import pytest
 
@@ -82,12 +84,8 @@ def test_builder_rejects_code_in_a_markdown_cell():
 # --- executing the notebook ----------------------------------------------------------------------
 
 
-@pytest.fixture(scope="module")
-def executed(tmp_path_factory):
+def _execute(root: Path):
     """The notebook after a full run in a fresh kernel, and the run's wall time in seconds."""
-    nbclient = pytest.importorskip("nbclient")
-    nbformat = pytest.importorskip("nbformat")
-    root = tmp_path_factory.mktemp("tutorial")
     spec_dir = root / "jupyter" / "kernels" / KERNEL
     spec_dir.mkdir(parents=True)
     spec = {
@@ -134,9 +132,7 @@ def _find(pattern: str, text: str) -> re.Match:
     return match
 
 
-@pytest.mark.slow
-def test_every_cell_runs_and_shows_its_figures(executed):
-    nb, elapsed = executed
+def _check_cells(nb, elapsed: float) -> None:
     code = [c for c in nb.cells if c.cell_type == "code"]
     assert all(c.execution_count for c in code)
     errors = [o for c in code for o in c.outputs if o["output_type"] == "error"]
@@ -202,9 +198,7 @@ def _relative_l2(g: np.ndarray, f: np.ndarray, w: np.ndarray) -> float:
     return float(np.sqrt(w @ (g - f) ** 2 / (w @ f**2)))
 
 
-@pytest.mark.slow
-def test_printed_albedo_matches_quadrature(executed):
-    nb, _ = executed
+def _check_albedo(nb) -> None:
     printed = float(_find(r"^albedo E\(r=0\.5, mu=0\.5\) = ([0-9.]+)$", _text(nb))[1])
     dirs, w = _sphere_quadrature()
     truth = float(w @ _ggx_lobe(dirs, MU, ALPHA))
@@ -218,9 +212,7 @@ def test_printed_albedo_matches_quadrature(executed):
     assert float(w @ _ggx_lobe(dirs, 1.0, 1.0)) == pytest.approx(1.0 - np.log(2.0), abs=1e-6)
 
 
-@pytest.mark.slow
-def test_printed_fit_errors_match_quadrature(executed):
-    nb, _ = executed
+def _check_fit_errors(nb) -> None:
     text = _text(nb)
     dirs, w = _sphere_quadrature()
     f = _ggx_lobe(dirs, MU, ALPHA)
@@ -248,9 +240,7 @@ def test_printed_fit_errors_match_quadrature(executed):
     assert errors["combined"] < 0.8 * errors["SG"]
 
 
-@pytest.mark.slow
-def test_printed_lobe_peaks_match_the_lobe(executed):
-    nb, _ = executed
+def _check_lobe_peaks(nb) -> None:
     text = _text(nb)
     t = np.linspace(-np.pi, np.pi, 721)  # the notebook's plane_of_incidence grid, 0.5 degree
     dirs = np.stack([np.sin(t), np.zeros_like(t), np.cos(t)], axis=-1)
@@ -264,9 +254,7 @@ def test_printed_lobe_peaks_match_the_lobe(executed):
     assert peak < mirror - 2.0
 
 
-@pytest.mark.slow
-def test_claims_about_the_renders_hold(executed):
-    nb, _ = executed
+def _check_render_claims(nb) -> None:
     text = _text(nb)
     header = _find(r"^metric\s+(.+)$", text)[1].split()
     rows = {}
@@ -298,11 +286,22 @@ def test_claims_about_the_renders_hold(executed):
     assert ratios[0] == min(ratios)  # mu = 0.125, the grazing cell
 
 
-@pytest.mark.slow
-def test_curve_refit_improves_on_the_published_form(executed):
-    nb, _ = executed
+def _check_curve_refit(nb) -> None:
     text = _text(nb)
     published = float(_find(r"^published RMS of \(scale, bias\) ([0-9.]+)", text)[1])
     refit = float(_find(r"^refit +RMS of \(scale, bias\) ([0-9.]+)", text)[1])
     assert refit < 0.5 * published
     assert "void dfgCourseNotes(float r, float mu, out float scale, out float bias)" in text
+
+
+@pytest.mark.slow
+def test_tutorial_executes_and_its_numbers_hold(tmp_path):
+    # One test, not one per check: under pytest-xdist a module fixture would run the notebook
+    # once per worker that receives one of the checks.
+    nb, elapsed = _execute(tmp_path)
+    _check_cells(nb, elapsed)
+    _check_albedo(nb)
+    _check_lobe_peaks(nb)
+    _check_fit_errors(nb)
+    _check_render_claims(nb)
+    _check_curve_refit(nb)
