@@ -137,10 +137,17 @@ def _check_cells(nb, elapsed: float) -> None:
     assert all(c.execution_count for c in code)
     errors = [o for c in code for o in c.outputs if o["output_type"] == "error"]
     assert not errors
-    stderr = "".join(
-        o["text"] for c in code for o in c.outputs if o.get("name") == "stderr"
-    )  # warnings would be noise a new user reads as trouble
-    assert not stderr.strip(), stderr
+    # warnings would be noise a new user reads as trouble; matplotlib's one-time notice on a
+    # machine without its font cache (a fresh CI runner) is not a warning about the tutorial
+    stderr = [
+        line
+        for c in code
+        for o in c.outputs
+        if o.get("name") == "stderr"
+        for line in o["text"].splitlines()
+        if line.strip() and not line.startswith("Matplotlib is building the font cache")
+    ]
+    assert not stderr, "\n".join(stderr)
     pngs = sum("image/png" in o.get("data", {}) for c in code for o in c.outputs)
     # the table sections, the lobes at three views, the guesses, the fits, the sweep, the renders
     assert pngs == 6
