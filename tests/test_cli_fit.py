@@ -8,7 +8,9 @@ from approxlab.cli import main
 from approxlab.fitting.config import build_job, load_config
 from approxlab.fitting.executors import LocalExecutor
 from approxlab.fitting.sweep import cell_seed, sweep
-from approxlab.fitting.table import read_table
+from approxlab.fitting.table import ALBEDO_SAMPLES, read_table
+from approxlab.references.ggx import alpha_from_roughness
+from approxlab.references.integrals import albedo
 from approxlab.store import RunStore, file_sha256
 
 TINY = """
@@ -72,7 +74,11 @@ def test_fit_writes_the_table_and_records_the_run(fitted):
         direction=job.direction,
         config=job.problem_config,
     )
-    xr.testing.assert_identical(table, direct)
+    xr.testing.assert_identical(table.drop_vars("albedo"), direct)
+    # ... plus the cells' albedo E(mu, alpha), which the equal-energy shaders read
+    r, mu = xr.broadcast(table["roughness"], table["cos_theta"])
+    expected = albedo(mu.values, alpha_from_roughness(r.values), samples=ALBEDO_SAMPLES)
+    np.testing.assert_array_equal(table["albedo"].values, expected)
     assert tuple(table.dims) == ("roughness", "cos_theta")
     assert list(table.data_vars)[:4] == ["angle", "elevation", "sharpness", "amplitude"]
     [run] = RunStore(store).list()

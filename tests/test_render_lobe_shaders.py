@@ -169,3 +169,22 @@ def test_bad_input(white_chain):
         lobe_table(xr.Dataset())
     with pytest.raises(ApproxlabError, match="model name must be one of"):
         lobe_table(xr.Dataset(attrs={"config_json": '{"model": {"name": "ltc"}}'}))
+
+
+def test_lobe_table_of_a_direct_sweep_names_its_model_by_class():
+    """A table from sweep(LobeFitProblem(...)) records the model as class name + settings."""
+    from approxlab.domain import ibl_domain
+    from approxlab.fitting.executors import LocalExecutor
+    from approxlab.fitting.problem import LobeFitProblem
+    from approxlab.fitting.sweep import sweep
+    from approxlab.models import CombinedMultiLobe
+    from approxlab.render.lobe_shaders import lobe_table
+
+    model = CombinedMultiLobe(3, amplitude="free", artifact_free=True)
+    table = sweep(
+        LobeFitProblem(model, samples=64),
+        ibl_domain(1, 2),
+        seed=0,
+        executor=LocalExecutor(workers=1),
+    )
+    assert repr(lobe_table(table).model) == repr(model)

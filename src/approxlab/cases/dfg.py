@@ -185,9 +185,6 @@ def run_discovery(ds: xr.Dataset, settings: Mapping[str, Any], seed: int) -> dic
 
 
 def _plots(out: Path, tables: Mapping[str, xr.Dataset], refits: Mapping[str, Any]) -> list[str]:
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     from ..viz.figures import save_figure

@@ -186,15 +186,6 @@ class Step:
 Progress = Callable[[str, int, int], None]
 
 
-def with_albedo(table: xr.Dataset, albedo: xr.Dataset) -> xr.Dataset:
-    """Add ``albedo`` = E(mu, alpha) per cell from the acquired albedo table (same grid): the
-    equal-energy shaders scale their lobes to it (render/lobe_shaders.py); the other variants'
-    LUTs carry it for comparison."""
-    out = table.copy()
-    out["albedo"] = albedo["albedo"].transpose("roughness", "cos_theta")
-    return out
-
-
 def _acquire(settings: Mapping[str, Any], root: Path) -> tuple[xr.Dataset, xr.Dataset]:
     """The ground truth tables on the fit grid: GGX albedo and the split-sum DFG pair."""
     from ..acquire import acquire_albedo, acquire_dfg
@@ -215,7 +206,7 @@ def _fit(
 ) -> tuple[xr.Dataset, bool]:
     """One variant's FitTable (cases/ggx_ibl_fit.fit_variant, with the artifact flag) plus the
     cell albedo, cached under the hash of its config; returns (table, reused)."""
-    from ..fitting.table import read_table, write_table
+    from ..fitting.table import read_table, with_albedo, write_table
     from .ggx_ibl_fit import fit_variant
 
     step = Step(f"fit-{variant}", {"config": fit_config(settings, variant)}, root)
@@ -235,7 +226,7 @@ def _fit(
         progress=report,
         **_overrides(settings, variant),
     )
-    table = with_albedo(read_table(fit_path), albedo)
+    table = with_albedo(read_table(fit_path), albedo["albedo"])
     write_table(table, table_path)
     step.finish({"median_error": float(table["error"].median())})
     return table, False

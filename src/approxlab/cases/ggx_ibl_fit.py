@@ -47,7 +47,6 @@ PRESETS: dict[str, dict[str, int]] = {
     "quick": {"grid": 32, "samples": 4096},
     "full": {"grid": 64, "samples": 32768},
 }
-ALBEDO_SAMPLES = 16384  # QMC directions per LUT texel for E(mu, alpha) (error ~1e-4)
 
 Progress = Callable[[str, int, int], None]
 
@@ -144,20 +143,9 @@ def artifact_variables(table: xr.Dataset, model: Any) -> dict[str, xr.DataArray]
 def runtime_table(table: xr.Dataset, model: Any, lut: Domain, *, seed: int = 0) -> xr.Dataset:
     """The shader's table: parameters and error resampled onto ``lut``, E(mu, alpha) there and
     the artifact flag of the resampled parameters (what the shader will actually use)."""
-    from ..fitting.table import resample
-    from ..references.ggx import alpha_from_roughness
-    from ..references.integrals import albedo
+    from ..fitting.table import resample, with_albedo
 
-    out = resample(table, lut)
-    grid = lut.grid()
-    e = albedo(
-        grid["cos_theta"],
-        alpha_from_roughness(grid["roughness"]),
-        samples=ALBEDO_SAMPLES,
-        seed=seed,
-    )
-    out["albedo"] = (lut.names, np.asarray(e, dtype=np.float64))
-    out["albedo"].attrs["long_name"] = "GGX directional albedo E(mu, alpha), F = 1"
+    out = with_albedo(resample(table, lut), seed=seed)
     out = out.assign(artifact_variables(out, model))
     out.attrs["lut_layout"] = (
         "node sampling: texel i of N at value i / (N - 1) on both axes (linear mappings); "

@@ -20,7 +20,7 @@ from ..cases.ggx_ibl_fit import resolve_config
 from ..errors import check_positive_int
 from ..fitting.config import build_job
 from ..fitting.executors import make_executor
-from ..fitting.table import write_table
+from ..fitting.table import with_albedo, write_table
 from ..store import RunStore
 from .progress import progress_bar
 
@@ -126,6 +126,8 @@ def register(app: typer.Typer) -> None:
                 )
             run.metrics.update(table_metrics(table))
             run.metrics["sweep_seconds"] = time.perf_counter() - started
+            if set(job.domain.names) == {"roughness", "cos_theta"}:
+                table = with_albedo(table)  # the equal-energy shaders read E from the LUT
             run.artifacts["table"] = write_table(table, out / TABLE_NAME)
             run.artifacts["config"] = write_text(
                 out / CONFIG_NAME, json.dumps(cfg, indent=2, sort_keys=True) + "\n"

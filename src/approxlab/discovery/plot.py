@@ -18,9 +18,6 @@ def plot_front(
     title: str = "discovery front",
 ) -> Path:
     """Write a PNG of the front (log error axis); ``references`` maps a label to (ops, error)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=120)

@@ -162,3 +162,31 @@ def resample(table: xr.Dataset, domain: Domain) -> xr.Dataset:
         out[var] = (domain.names, values)
         out[var].attrs.update(table[var].attrs)
     return out
+
+
+#: QMC directions per cell for a table's albedo E(mu, alpha) (error ~1e-4).
+ALBEDO_SAMPLES = 16384
+
+
+def with_albedo(
+    table: xr.Dataset,
+    albedo: xr.DataArray | None = None,
+    *,
+    samples: int = ALBEDO_SAMPLES,
+    seed: int = 0,
+) -> xr.Dataset:
+    """The table plus ``albedo`` = E(mu, alpha) per (roughness, cos_theta) cell: the equal-energy
+    shaders scale their lobes to it (render/lobe_shaders.py, export/shaders.py), the other
+    variants' LUTs carry it for comparison. ``albedo``: an already tabulated E on the same grid
+    (e.g. ``acquire_albedo``'s); otherwise it is integrated here with ``samples`` directions."""
+    from ..references.ggx import alpha_from_roughness
+    from ..references.integrals import albedo as albedo_integral
+
+    if albedo is None:
+        r, mu = xr.broadcast(table["roughness"], table["cos_theta"])
+        e = albedo_integral(mu.values, alpha_from_roughness(r.values), samples=samples, seed=seed)
+        albedo = xr.DataArray(e, dims=r.dims, coords=r.coords)
+    out = table.copy()
+    out["albedo"] = albedo.transpose("roughness", "cos_theta")
+    out["albedo"].attrs["long_name"] = "GGX directional albedo E(mu, alpha), F = 1"
+    return out

@@ -284,6 +284,8 @@ def model_of_config(config: Any) -> Any:
         config = json.loads(config)
     if "problem" in config:  # a sweep's table: its config wraps the fit config
         config = config["problem"]
+    if isinstance(config.get("model"), str):  # a LobeFitProblem's own config (sweep default)
+        return _model_of_problem_config(config)
     section = dict(config.get("model", config))
     name = section.get("name")
     if name == "asg" and len(section) == 1:
@@ -295,6 +297,22 @@ def model_of_config(config: Any) -> Any:
         return make_model(section)
     except TypeError as exc:
         raise ApproxlabError(f"The table's [model] section {section} is invalid: {exc}") from None
+
+
+def _model_of_problem_config(config: dict) -> Any:
+    """The model of ``LobeFitProblem.config``: its class name plus constructor settings."""
+    classes = {c.__name__: c for c in (*LOBE_MODELS, AnisotropicSphericalGaussian)}
+    name = config["model"]
+    if name not in classes:
+        allowed = ", ".join(map(repr, classes))
+        raise ApproxlabError(f"The table's model class must be one of {allowed}; got {name!r}.")
+    settings = config.get("model_config") or {}
+    if not isinstance(settings, dict):
+        raise ApproxlabError(f"The table's model settings must be a mapping; got {settings!r}.")
+    try:
+        return classes[name](**settings)
+    except TypeError as exc:
+        raise ApproxlabError(f"The table's model settings {settings} are invalid: {exc}") from None
 
 
 def lobe_table(table: xr.Dataset) -> LobeTable:

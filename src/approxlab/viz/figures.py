@@ -5,9 +5,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")  # headless: figures go to files, never to windows
+# No matplotlib.use() here: a library must not choose the backend (a notebook's inline backend
+# would be switched off); matplotlib picks a headless one by itself where there is no display.
 import matplotlib.pyplot as plt
 
 
