@@ -72,3 +72,43 @@ def test_in_plane_sg_is_the_full_sg_at_elevation_zero():
     assert len(plane.default_bounds(**ctx)) == 3
     with pytest.raises(ApproxlabError, match="'in_plane' parameter of SphericalGaussian"):
         SphericalGaussian(in_plane=1)
+
+
+@pytest.mark.parametrize(("model", "x"), MODELS, ids=lambda m: repr(m)[:40])
+def test_cross_and_gram_equal_the_separate_terms(model, x):
+    # The objective's one-set-up path: the same arithmetic as weighted_sum(_grad) and
+    # integral_squared(_grad) called one by one, so equal to the last bit.
+    dirs = sobol_directions(512, seed=3)
+    c = np.random.default_rng(1).random(512)
+    prepared = model.prepare_weighted(dirs, c)
+    cross, gram = model.cross_and_gram(x, prepared)
+    assert cross == model.weighted_sum(x, prepared)
+    assert gram == model.integral_squared(x)
+    cross, gram, dcross, dgram = model.cross_and_gram_grad(x, prepared)
+    total, grad = model.weighted_sum_grad(x, prepared)
+    assert (cross, gram) == (total, model.integral_squared(x))
+    np.testing.assert_array_equal(dcross, grad)
+    np.testing.assert_array_equal(dgram, model.integral_squared_grad(x))
+
+
+@pytest.mark.parametrize("in_plane", [False, True])
+def test_spherical_gaussian_axis_matches_axis_from_angles(in_plane):
+    # lobes_jacobian writes base.axis_from_angles out with scalar math (the hot path); the two
+    # must agree to rounding (libm vs numpy's sin/cos: 1 ulp), and the in-plane model is the
+    # full one at elevation 0 without the elevation column.
+    from approxlab.models.base import axis_from_angles
+
+    model = SphericalGaussian(in_plane=in_plane)
+    full = np.array([0.7, -0.3, 25.0, 1.5])
+    x = full[[0, 2, 3]] if in_plane else full
+    angle, elevation = x[0], 0.0 if in_plane else x[1]
+    axis, daxis = axis_from_angles(angle, elevation)
+    lobes, jac = model.lobes_jacobian(x)
+    np.testing.assert_allclose(lobes.axes[0], axis, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(jac.axes[0, :, 0], daxis[0], rtol=0, atol=1e-15)
+    if not in_plane:
+        np.testing.assert_allclose(jac.axes[0, :, 1], daxis[1], rtol=0, atol=1e-15)
+    assert jac.axes.shape == (1, 3, len(model.param_names))
+    np.testing.assert_array_equal(jac.sharpness[0], np.eye(len(x))[-2])
+    np.testing.assert_array_equal(jac.amplitude[0], np.eye(len(x))[-1])
+    assert model.lobes(x).sharpness[0] == x[-2]

@@ -17,8 +17,10 @@ from approxlab.references.sampling import (
     VNDFSampler,
     pdf_vndf,
     sample_vndf,
+    vndf_directions,
+    vndf_pdf,
 )
-from approxlab.sphere import spherical_to_cartesian, view_direction
+from approxlab.sphere import sobol_directions, sobol_points, spherical_to_cartesian, view_direction
 
 # (alpha, theta_v in degrees) for the view-dependent samplers: a sharp lobe at normal and grazing
 # view, a moderate one, and the roughest GGX at grazing view.
@@ -189,3 +191,19 @@ def test_bad_input_messages() -> None:
     )
     with pytest.raises(ApproxlabError, match=r"shape \(\.\.\., 2\); got shape \(3,\)"):
         CosineHemisphere().sample(np.array([0.1, 0.2, 0.3]))
+
+
+@pytest.mark.parametrize("mu", [1.0, 0.999, 0.5, 0.02, 0.0])
+@pytest.mark.parametrize("alpha", [ALPHA_MIN, 0.01, 0.3, 1.0])
+def test_fused_one_view_kernels_match_the_array_sampler(mu: float, alpha: float) -> None:
+    # The fused kernels (fitting point sets) run the array version's operations point by point:
+    # the directions are bit-identical; the pdf's normalization may round differently (norm vs
+    # sqrt of the sum), a few ulp amplified by D's 1 / (.)^2 at most: rel 1e-14 bounds it.
+    v = view_direction(mu)
+    u = sobol_points(2048, 2, seed=5)
+    dirs = vndf_directions(v, alpha, u)
+    np.testing.assert_array_equal(dirs, sample_vndf(v, alpha, u))
+    probe = np.concatenate([dirs, sobol_directions(512, seed=6)])
+    np.testing.assert_allclose(
+        vndf_pdf(v, probe, alpha), VNDFSampler(alpha).pdf(probe, v), rtol=1e-14, atol=0.0
+    )

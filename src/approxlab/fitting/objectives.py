@@ -227,6 +227,8 @@ class LobeObjective(Objective):
             and hasattr(model, "weighted_sum_grad")
             and hasattr(model, "integral_squared_grad")
         )
+        # Models that also give both params-dependent terms from one set-up (SG mixtures).
+        self._fused = self._prepared is not None and hasattr(model, "cross_and_gram_grad")
 
     def _cross(self, x: np.ndarray) -> float:
         """int f g = sum_i w_i f_i g(l_i) on the fixed point set (closed-form path)."""
@@ -248,7 +250,10 @@ class LobeObjective(Objective):
 
     def value(self, x: np.ndarray) -> float:
         x = np.asarray(x, dtype=np.float64)
-        if self.closed_form:  # never with model re-sampling: the point set is the fixed one
+        if self.closed_form and self._fused:  # one lobe set-up for both terms
+            cross, gram = self.model.cross_and_gram(x, self._prepared)
+            total = self._f2 - 2.0 * cross + gram
+        elif self.closed_form:  # never with model re-sampling: the point set is the fixed one
             total = self._f2 - 2.0 * self._cross(x) + float(self.model.integral_squared(x))
         else:
             dirs, f, w = self._quadrature(x)
@@ -262,6 +267,10 @@ class LobeObjective(Objective):
             return super().value_and_grad(x)
         x = np.asarray(x, dtype=np.float64)
         p = self.points
+        if self._fused:
+            cross, gram, dcross, dgram = self.model.cross_and_gram_grad(x, self._prepared)
+            value = self._f2 - 2.0 * cross + gram
+            return self.scale * value, self.scale * (dgram - 2.0 * dcross)
         if self._prepared is not None:
             cross, dcross = self.model.weighted_sum_grad(x, self._prepared)
             value = self._f2 - 2.0 * cross + float(self.model.integral_squared(x))

@@ -12,9 +12,15 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import ApproxlabError, check_choice, check_positive_int, check_range
+from ..errors import (
+    ApproxlabError,
+    check_choice,
+    check_directions,
+    check_positive_int,
+    check_range,
+)
 from ..references.ggx import GGX, alpha_from_roughness
-from ..references.sampling import UniformSphere
+from ..references.sampling import UniformSphere, vndf_directions, vndf_pdf
 from ..sphere import view_direction
 from .constraints import integral_constraint
 from .objectives import NORMS, LobeObjective, PointSet, ResidualObjective
@@ -29,7 +35,12 @@ SCALINGS = ("jacobian", "none")
 
 class GGXLobe:
     """The GGX lobe of one view as a reference: ``__call__(l)`` is f(v, l) and ``sample``/``pdf``
-    are its VNDF sampler, bound to v = view_direction(mu)."""
+    are its VNDF sampler, bound to v = view_direction(mu).
+
+    ``sample`` and ``pdf`` run the fused one-view kernels of ``references.sampling``
+    (``vndf_directions``/``vndf_pdf``: the same directions bit for bit, pdf values within a few
+    ulp of ``GGX.sample``/``GGX.pdf``); building a cell's point set is then a few ms, not ~5x that.
+    """
 
     def __init__(self, roughness: float, mu: float, *, g2: str = "height-correlated") -> None:
         self.ggx = GGX(roughness, g2=g2)
@@ -39,10 +50,16 @@ class GGXLobe:
         return self.ggx.eval(self.view, dirs)
 
     def sample(self, u: np.ndarray) -> np.ndarray:
-        return self.ggx.sample(self.view, u)
+        u = np.asarray(u, dtype=np.float64)
+        if u.ndim != 2 or u.shape[1] != 2 or not (np.all(u >= 0.0) and np.all(u < 1.0)):
+            return self.ggx.sample(self.view, u)  # the checked path words the error
+        return vndf_directions(self.view, float(self.ggx.alpha), u)
 
     def pdf(self, dirs: np.ndarray) -> np.ndarray:
-        return self.ggx.pdf(self.view, dirs)
+        d = check_directions("dirs", dirs, owner="GGXLobe")
+        if d.ndim != 2:
+            return self.ggx.pdf(self.view, d)
+        return vndf_pdf(self.view, d, float(self.ggx.alpha))
 
 
 class LobeFitProblem:

@@ -20,6 +20,7 @@ The pdf of that sampler is exactly the model normalized by its integral.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -29,7 +30,6 @@ from ..errors import ApproxlabError, check_range
 from ..sphere import orthonormal_basis
 from .base import (
     amplitude_max,
-    axis_from_angles,
     cell_context,
     check_dirs,
     check_params,
@@ -219,7 +219,11 @@ class WeightedDirections:
     one product M = E m (K x 4) gives S = sum_k a_k M_k0 and every derivative:
         dS/da_k = M_k0,  dS/dlambda_k = a_k (mu_k . M_k,1: - M_k0),  dS/dmu_k = a_k lambda_k M_k,1:.
     numpy's vectorized exp (SIMD) is ~6x faster than a scalar exp in a numba loop here, so the
-    lobe-major (K, N) layout is evaluated with whole-array operations.
+    lobe-major (K, N) layout is evaluated with whole-array operations. The directions carry a
+    fourth row of ones, so the exponent lambda_k mu_k . l_n - lambda_k is one (K, 4) x (4, N)
+    product (no separate subtraction pass over K x N). (Storing the moments (4, N) would make E m
+    2.7x faster again, but BLAS then sums in another order, and that last-bit change was enough
+    to turn a converged L-BFGS-B fit at ftol = 1e-13 into a line-search failure on a test cell.)
     """
 
     def __init__(self, dirs: np.ndarray, weights: np.ndarray) -> None:
@@ -232,18 +236,28 @@ class WeightedDirections:
             )
         keep = c != 0.0
         d, c = d[keep], c[keep]
-        self.dirs_t = np.ascontiguousarray(d.T)  # (3, N)
+        n = d.shape[0]
+        self.dirs_h = np.empty((4, n))  # (l_x, l_y, l_z, 1): homogeneous directions
+        self.dirs_h[:3] = d.T
+        self.dirs_h[3] = 1.0
         self.moments = np.ascontiguousarray(np.column_stack([c, c[:, None] * d]))  # (N, 4)
-        self._buffer = np.empty((0, d.shape[0]))
+        self._buffer = np.empty((0, n))
+
+    @property
+    def size(self) -> int:
+        """The number of directions kept (those with c_n != 0)."""
+        return int(self.dirs_h.shape[1])
 
     def _exps(self, lobes: Lobes) -> np.ndarray:
         mu, lam, _ = lobes
         k = lam.shape[0]
         if self._buffer.shape[0] != k:
-            self._buffer = np.empty((k, self.dirs_t.shape[1]))
-        e = np.matmul(mu * lam[:, None], self.dirs_t, out=self._buffer)
-        e -= lam[:, None]
-        return np.exp(e, out=e)  # exponent <= 0 (mu . l <= 1): no overflow
+            self._buffer = np.empty((k, self.dirs_h.shape[1]))
+        w = np.empty((k, 4))
+        w[:, :3] = mu * lam[:, None]
+        w[:, 3] = -lam
+        e = np.matmul(w, self.dirs_h, out=self._buffer)
+        return np.exp(e, out=e)  # exponent <= ~0 (mu . l <= 1): no overflow
 
     def total(self, lobes: Lobes) -> float:
         """S = sum_n c_n sum_k a_k exp(lambda_k (mu_k . l_n - 1))."""
@@ -356,6 +370,25 @@ class SGMixture:
         total, grads = prepared.total_grad(lobes)
         return total, _chain(grads, jacobian)
 
+    def cross_and_gram(
+        self, params: np.ndarray, prepared: WeightedDirections
+    ) -> tuple[float, float]:
+        """(:meth:`weighted_sum`, :meth:`integral_squared`) from one lobe set-up: the two
+        params-dependent terms of a closed-form L2 objective."""
+        lobes = self.lobes(self._params(params))
+        return prepared.total(lobes), sg_gram(lobes)[0]
+
+    def cross_and_gram_grad(
+        self, params: np.ndarray, prepared: WeightedDirections
+    ) -> tuple[float, float, np.ndarray, np.ndarray]:
+        """(cross, gram, d cross / d params, d gram / d params): :meth:`cross_and_gram` with both
+        gradients, from one lobe Jacobian (the objective's hot path: one call per evaluation
+        instead of three lobe set-ups and two Gram sums)."""
+        lobes, jacobian = self.lobes_jacobian(self._params(params))
+        cross, g_cross = prepared.total_grad(lobes)
+        gram, g_gram = sg_gram(lobes)
+        return cross, gram, _chain(g_cross, jacobian), _chain(g_gram, jacobian)
+
     def sample(self, params: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Directions (..., 3) from u (..., 2): pick a lobe by its integral, then invert its CDF."""
         mu, lam, amp = self.lobes(self._params(params))
@@ -416,24 +449,41 @@ class SphericalGaussian(SGMixture):
         return np.array([p[0], 0.0, p[1], p[2]]) if self.in_plane else p
 
     def lobes(self, params: np.ndarray) -> Lobes:
-        angle, elevation, sharpness, amplitude = self._full(params)
-        axis, _ = axis_from_angles(angle, elevation)
-        lobes = Lobes(axis[None], np.array([sharpness]), np.array([amplitude]))
-        self._check_lobes(self.name, lobes, [""])
-        return lobes
+        return self.lobes_jacobian(params, jacobian=False)[0]
 
-    def lobes_jacobian(self, params: np.ndarray) -> tuple[Lobes, LobesJacobian]:
-        full = self._full(params)
-        lobes = self.lobes(params)
-        _, daxis = axis_from_angles(full[0], full[1])
-        dmu = np.zeros((1, 3, 4))
-        dmu[0, :, 0], dmu[0, :, 1] = daxis[0], daxis[1]
-        dlam = np.array([[0.0, 0.0, 1.0, 0.0]])
-        damp = np.array([[0.0, 0.0, 0.0, 1.0]])
+    def lobes_jacobian(
+        self, params: np.ndarray, *, jacobian: bool = True
+    ) -> tuple[Lobes, LobesJacobian | None]:
+        """The lobe and, unless ``jacobian`` is False, its derivatives w.r.t. params.
+
+        The axis (-sin a cos e, sin e, cos a cos e) of ``base.axis_from_angles``, written out for
+        one lobe with scalar math: this runs at every objective evaluation, and the array version
+        (stacks of broadcast 0-d arrays) cost more than the 32768-point cross term of the fit.
+        """
+        angle, elevation, sharpness, amplitude = (float(v) for v in self._full(params))
+        sa, ca = math.sin(angle), math.cos(angle)
+        se, ce = math.sin(elevation), math.cos(elevation)
+        lobes = Lobes(
+            np.array([[-sa * ce, se, ca * ce]]), np.array([sharpness]), np.array([amplitude])
+        )
+        if not (sharpness > 0.0 and amplitude >= 0.0):
+            self._check_lobes(self.name, lobes, [""])
+        if not jacobian:
+            return lobes, None
+        # columns: angle, (elevation,) sharpness, amplitude
+        d_angle = [-ca * ce, 0.0, -sa * ce]
+        d_elev = [sa * se, ce, -ca * se]
+        cols = [d_angle, d_elev, [0.0] * 3, [0.0] * 3]
+        dlam, damp = [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]
         if self.in_plane:
-            keep = [0, 2, 3]
-            dmu, dlam, damp = dmu[:, :, keep], dlam[:, keep], damp[:, keep]
-        return lobes, LobesJacobian(dmu, dlam, damp)
+            keep = (0, 2, 3)
+            cols, dlam, damp = (
+                [cols[i] for i in keep],
+                [dlam[i] for i in keep],
+                [damp[i] for i in keep],
+            )
+        dmu = np.array(cols).T[None]  # (1, 3, P)
+        return lobes, LobesJacobian(dmu, np.array([dlam]), np.array([damp]))
 
     def _drop(self, values: list) -> list:
         return [values[0], *values[2:]] if self.in_plane else values

@@ -14,6 +14,7 @@ from __future__ import annotations
 from typing import Any, ClassVar
 
 import numpy as np
+from numba import njit
 
 from ..errors import ApproxlabError, check_directions, check_range
 from ..sphere import dot, normalize, reflect, uniform_sphere
@@ -105,6 +106,82 @@ def pdf_vndf(v: Any, l: Any, alpha: Any) -> np.ndarray:
     l = check_directions("l", l, owner="pdf_vndf")
     alpha = check_alpha(alpha, "pdf_vndf")
     return _pdf_vndf(v, l, alpha)
+
+
+@njit(cache=True)
+def _vndf_kernel(v, alpha, u, out):  # pragma: no cover - compiled
+    """:func:`_sample_vndf` for one view v (3,) and scalar alpha, point by point into out (N, 3).
+
+    The same operations in the same order as the array version (so the same numbers up to the
+    last bit of libm's sin/cos), without its ~20 (N,) temporaries: a fitting cell draws 30k
+    points, and the array version was most of the cost of building its point set.
+    """
+    if v[2] <= 0.0:
+        out[:] = 0.0
+        return
+    sx, sy, sz = alpha * v[0], alpha * v[1], v[2]
+    norm = np.sqrt(sx * sx + sy * sy + sz * sz)
+    inv = 1.0 / norm if norm > 0.0 else 0.0
+    sx, sy, sz = sx * inv, sy * inv, sz * inv
+    lensq = sx * sx + sy * sy
+    inv_len = 1.0 / np.sqrt(lensq) if lensq > 0.0 else 0.0
+    t1x = -sy * inv_len if lensq > 0.0 else 1.0
+    t1y = sx * inv_len
+    t2x, t2y, t2z = -sz * t1y, sz * t1x, sx * t1y - sy * t1x
+    s = 0.5 * (1.0 + sz)
+    for n in range(u.shape[0]):
+        r = np.sqrt(u[n, 0])
+        phi = 2.0 * np.pi * u[n, 1]
+        p1, p2 = r * np.cos(phi), r * np.sin(phi)
+        p2 = (1.0 - s) * np.sqrt(max(0.0, 1.0 - p1 * p1)) + s * p2
+        p3 = np.sqrt(max(0.0, 1.0 - p1 * p1 - p2 * p2))
+        hx = alpha * (p1 * t1x + p2 * t2x + p3 * sx)
+        hy = alpha * (p1 * t1y + p2 * t2y + p3 * sy)
+        hz = max(0.0, p2 * t2z + p3 * sz)
+        hn = np.sqrt(hx * hx + hy * hy + hz * hz)
+        inv = 1.0 / hn if hn > 0.0 else 0.0
+        hx, hy, hz = hx * inv, hy * inv, hz * inv
+        vh2 = 2.0 * (v[0] * hx + v[1] * hy + v[2] * hz)
+        out[n, 0] = vh2 * hx - v[0]
+        out[n, 1] = vh2 * hy - v[1]
+        out[n, 2] = vh2 * hz - v[2]
+
+
+@njit(cache=True)
+def _pdf_vndf_kernel(v, dirs, alpha, out):  # pragma: no cover - compiled
+    """:func:`_pdf_vndf` for one view v (3,) and scalar alpha at dirs (N, 3), into out (N,)."""
+    a2 = alpha * alpha
+    vz = v[2]
+    qv = np.sqrt(vz * vz + a2 * (v[0] * v[0] + v[1] * v[1]))
+    den2 = 2.0 * (vz + qv)
+    for n in range(dirs.shape[0]):
+        hx, hy, hz = v[0] + dirs[n, 0], v[1] + dirs[n, 1], v[2] + dirs[n, 2]
+        hn = np.sqrt(hx * hx + hy * hy + hz * hz)
+        if vz <= 0.0 or hn <= 0.0 or den2 <= 0.0:
+            out[n] = 0.0
+            continue
+        hx, hy, hz = hx / hn, hy / hn, hz / hn
+        dd = hx * hx + hy * hy + a2 * hz * hz
+        d = a2 / (np.pi * dd * dd) if hz > 0.0 and dd > 0.0 else 0.0
+        out[n] = d / den2
+
+
+def vndf_directions(v: np.ndarray, alpha: float, u: np.ndarray) -> np.ndarray:
+    """:meth:`VNDFSampler.sample` for one view ``v`` (3,) and scalar ``alpha`` (the fused
+    kernel); u (N, 2) -> directions (N, 3). Inputs are the caller's to validate."""
+    out = np.empty((u.shape[0], 3))
+    _vndf_kernel(np.ascontiguousarray(v, dtype=np.float64), float(alpha),
+                 np.ascontiguousarray(u, dtype=np.float64), out)  # fmt: skip
+    return out
+
+
+def vndf_pdf(v: np.ndarray, dirs: np.ndarray, alpha: float) -> np.ndarray:
+    """:meth:`VNDFSampler.pdf` for one view ``v`` (3,) and scalar ``alpha`` at dirs (N, 3)
+    (the fused kernel). Inputs are the caller's to validate."""
+    out = np.empty(dirs.shape[0])
+    _pdf_vndf_kernel(np.ascontiguousarray(v, dtype=np.float64),
+                     np.ascontiguousarray(dirs, dtype=np.float64), float(alpha), out)  # fmt: skip
+    return out
 
 
 class Sampler:
