@@ -264,7 +264,7 @@ def render_case(
     info = {
         "rotation_deg": math.degrees(angle),
         "camera_tilt_deg": math.degrees(math.asin(float(camera[1]))),
-        "highlight_deg": highlight_view_angle(env.brightest_direction(), angle, camera),
+        "achieved_highlight_deg": highlight_view_angle(env.brightest_direction(), angle, camera),
     }
     return images, scene, info
 
