@@ -128,3 +128,20 @@ def test_bad_input_is_named():
         model.eval([0.0, 0.5, -1.0], _dirs(2))
     with pytest.raises(ApproxlabError, match="length 3"):
         model.eval([0.0, 0.5], _dirs(2))
+
+
+def test_reachable_from_a_fit_config():
+    from approxlab.fitting.config import build_job, validate_config
+
+    config = validate_config(
+        {
+            "domain": {"roughness": {"size": 2}, "cos_theta": {"size": 2}},
+            "model": {"name": "hybrid", "lobes": 2, "amplitude": "equal-energy"},
+            "objective": {"samples": 64},
+        }
+    )
+    job = build_job(config)
+    assert isinstance(job.problem.model, HybridLobes) and job.problem.model.count == 2
+    assert job.problem.model.amplitude == "equal-energy"
+    with pytest.raises(ApproxlabError, match="lobes"):
+        validate_config({**config, "model": {"name": "hybrid", "lobes": 9}})

@@ -17,7 +17,7 @@ checked: unknown keys, values of the wrong type or out of range and missing requ
     g2 = "height-correlated"          # [height-correlated] or "separable"
 
     [model]
-    name = "combined"                 # required; one of MODELS: sg, asg, multi-lobe, combined
+    name = "combined"                 # required: sg, asg, multi-lobe, combined or hybrid
     lobes = 4                         # further keys: that model's constructor's keywords
     amplitude = "free"                # (here CombinedMultiLobe's)
 
@@ -63,6 +63,7 @@ from ..models import (
     IndependentMultiLobe,
     SphericalGaussian,
 )
+from ..models.hybrid import HybridLobes
 from .objectives import NORMS
 from .optimizers import method_info, method_names
 from .problem import SCALINGS, LobeFitProblem
@@ -76,6 +77,7 @@ MODELS: dict[str, type] = {
     "asg": AnisotropicSphericalGaussian,
     "multi-lobe": IndependentMultiLobe,
     "combined": CombinedMultiLobe,
+    "hybrid": HybridLobes,  # a GGX-chain tap plus K SG taps (models/hybrid.py, issue 10)
 }
 #: Constructor keywords that are per-cell values, not settings.
 _MODEL_CELL_KEYWORDS = ("albedo",)
