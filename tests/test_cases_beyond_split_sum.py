@@ -71,7 +71,7 @@ def _records(values):
     return out
 
 
-def test_summary_targets_and_pareto():
+def test_summary_targets_and_pareto(tmp_path):
     values = {}
     for band in bss.BANDS:
         values[(0.3, "split-sum", band)] = (0.2, 0.2)
@@ -87,6 +87,7 @@ def test_summary_targets_and_pareto():
     assert not t["hybrid-1"]["never_worse"]
     assert t["hybrid-1"]["worst_ratio"] == pytest.approx(0.2 / 0.3)
     front = bss.pareto(summary)
+    assert bss.pareto_figure(front, tmp_path / "p.png").stat().st_size > 1000
     # ties stay on the front (neither split-sum variant is strictly lower); hybrid-1 is dominated
     assert set(front["grazing"]["front"]) == {"hybrid-4", "split-sum", "split-sum-dominant"}
     assert front["normal"]["taps"]["hybrid-4"] == 4

@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from ..atomic import write_text
+from ..atomic import atomic_path, write_text
 from ..errors import ApproxlabError, check_positive_int, check_range
 
 HIGHLIGHTS_DEG = (10.0, 35.0, 55.0, 70.0, 80.0)
@@ -373,6 +373,68 @@ def pareto(summary: Mapping[tuple[float, str, str], float]) -> dict[str, dict[st
         ]
         out[band] = {"flip": flip, "taps": {m: method_taps(m) for m in methods}, "front": front}
     return out
+
+
+def pareto_figure(data: Mapping[str, Any], path: str | os.PathLike[str]) -> Path:
+    """Taps vs FLIP (geometric mean over maps, rotations and roughness) per band, as a PNG:
+    split-sum variants as black markers, hybrids blue, the talk's combined model orange."""
+    import matplotlib.figure
+
+    fig = matplotlib.figure.Figure(figsize=(12, 3.8), layout="constrained")
+    axes = fig.subplots(1, len(BANDS), sharey=True)
+    style = {"split": ("k", "s"), "hybrid": ("tab:blue", "o"), "combined": ("tab:orange", "^")}
+    for ax, band in zip(axes, BANDS, strict=True):
+        entry = data[band]
+        for m, v in sorted(entry["flip"].items()):
+            kind = "split" if m in BASELINES else m.split("-")[0]
+            color, marker = style.get(kind, ("tab:gray", "x"))
+            taps = entry["taps"][m] + (0.08 if m == "split-sum-dominant" else 0.0)
+            ax.plot(taps, v, marker, color=color, mfc="none" if m in entry["front"] else color)
+            ax.annotate(m, (taps, v), fontsize=7, xytext=(4, 2), textcoords="offset points")
+        ax.set_title(f"{band} band")
+        ax.set_xlabel("taps (chain reads per pixel)")
+        ax.set_xticks(range(1, 5))
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("HDR-FLIP (geometric mean)")
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    return Path(path)
+
+
+def image_figure(
+    kept: Mapping[tuple[str, float, float], Any],
+    methods: Sequence[str],
+    path: str | os.PathLike[str],
+    flips: Mapping[tuple[str, float, float, str], float] | None = None,
+) -> Path:
+    """Rows: kept cases (env, highlight, roughness); columns: the reference and ``methods``,
+    tone-mapped (ACES) with one exposure per row (the reference's mean luminance -> 0.18)."""
+    import matplotlib.figure
+
+    from ..render.tonemap import to_ldr
+    from ..render.validate import auto_exposure
+
+    rows = sorted(kept)
+    cols = ["reference", *methods]
+    fig = matplotlib.figure.Figure(figsize=(2.0 * len(cols), 2.1 * len(rows)), layout="constrained")
+    axes = np.atleast_2d(fig.subplots(len(rows), len(cols)))
+    for i, key in enumerate(rows):
+        images, mask = kept[key]
+        exposure = auto_exposure(images["reference"], mask)
+        for j, m in enumerate(cols):
+            ax = axes[i, j]
+            ax.imshow(to_ldr(images[m], exposure=exposure))
+            ax.set_xticks([])
+            ax.set_yticks([])
+            title = m
+            if flips is not None and (*key, m) in flips:
+                title += f"\nFLIP {flips[(*key, m)]:.3f}"
+            ax.set_title(title, fontsize=8)
+            if j == 0:
+                ax.set_ylabel(f"{key[0]} {key[1]:g} deg r={key[2]:g}", fontsize=8)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=100, format="png")
+    return Path(path)
 
 
 def write_json(path: str | os.PathLike[str], data: Any) -> Path:
