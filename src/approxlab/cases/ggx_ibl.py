@@ -40,10 +40,11 @@ DEFAULT_MODELS = [
 ]
 
 PRESETS: dict[str, dict[str, Any]] = {
-    # quick: the 3-minute demo on 2 cores (fits of every variant on 16 x 16 cells at 4096
-    # directions, two environments at 96 px); full: the 64 x 64 tables at 32768.
+    # quick: the 3-minute demo on 2 cores (fits of every variant on 12 x 12 cells at 4096
+    # directions, two environments at 96 px; the single ASG's fits dominate); full: the
+    # issue's 64 x 64 tables at 32768 directions.
     "quick": {
-        "grid": 16,
+        "grid": 12,
         "samples": 4096,
         "lobes": 4,
         "models": list(DEFAULT_MODELS),
