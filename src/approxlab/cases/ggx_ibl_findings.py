@@ -41,7 +41,7 @@ from ..domain import Axis, Domain
 from ..errors import ApproxlabError, check_positive_int
 
 #: Variants whose midpoint interpolation is measured (finding 1).
-MIDPOINT_VARIANTS = ("multilobe-independent", "combined-equal-energy", "combined-free")
+MIDPOINT_VARIANTS = ("multilobe-independent", "combined-equal-energy")
 #: Lobe counts of the combined equal-energy error maps (finding 5).
 LOBE_COUNTS = (1, 2, 4, 8)
 #: Seed of the independent evaluation point sets (the fits' cells use SeedSequence(0)).
@@ -125,16 +125,6 @@ def midpoint_domain(domain: Domain) -> Domain:
     return Domain(axes)
 
 
-def with_albedo(table: xr.Dataset, *, samples: int = 16384, seed: int = 0) -> xr.Dataset:
-    """The table plus ``albedo`` E(mu, alpha) at its cells (the equal-energy LUT's channel)."""
-    from ..references.ggx import alpha_from_roughness
-    from ..references.integrals import albedo
-
-    r, mu = xr.broadcast(table["roughness"], table["cos_theta"])
-    e = albedo(mu.values, alpha_from_roughness(r.values), samples=samples, seed=seed)
-    return table.assign(albedo=(r.dims, np.asarray(e, dtype=np.float64)))
-
-
 def cell_coords(domain: Domain) -> list[dict[str, float]]:
     """Every cell's {axis: value}, in C order."""
     return [coords for _, coords in domain.cells()]
@@ -198,6 +188,8 @@ def midpoint_study(
     fit run at the midpoints), both on the independent ``points``. ``albedo``: the accurate
     E(mu, alpha) at the midpoints (the direct fit's equal-energy target); the interpolated
     read uses the LUT's interpolated albedo, as the shader does."""
+    from ..fitting.table import with_albedo
+
     domain = Domain.from_dataset(direct[[model.param_names[0]]])
     coords = cell_coords(domain)
     lut_table = with_albedo(table) if "albedo" not in table else table
@@ -206,19 +198,27 @@ def midpoint_study(
     err_interp = lobe_errors(model, x_interp, points, e_interp)
     err_direct = lobe_errors(model, x_direct, points, albedo)
     shape = domain.shape
-    excess = err_interp - err_direct
+    interp, direct_err = err_interp.reshape(shape), err_direct.reshape(shape)
     return {
-        "interpolated": err_interp.reshape(shape),
-        "direct": err_direct.reshape(shape),
-        "summary": {
-            "interpolated_median": float(np.median(err_interp)),
-            "interpolated_p95": float(np.percentile(err_interp, 95)),
-            "direct_median": float(np.median(err_direct)),
-            "direct_p95": float(np.percentile(err_direct, 95)),
-            "excess_median": float(np.median(excess)),
-            "excess_p95": float(np.percentile(excess, 95)),
-            "share_interpolated_over_1.25x_direct": float(np.mean(err_interp > 1.25 * err_direct)),
-        },
+        "interpolated": interp,
+        "direct": direct_err,
+        "summary": _midpoint_summary(interp, direct_err),
+        # the first midpoint column sits between the two lowest-roughness texels, where the
+        # sharpness (stored linearly) changes ~80x from texel to texel on a 16-cell grid
+        "summary_without_lowest_roughness": _midpoint_summary(interp[1:], direct_err[1:]),
+    }
+
+
+def _midpoint_summary(interp: np.ndarray, direct: np.ndarray) -> dict[str, float]:
+    excess = (interp - direct).ravel()
+    return {
+        "interpolated_median": float(np.median(interp)),
+        "interpolated_p95": float(np.percentile(interp, 95)),
+        "direct_median": float(np.median(direct)),
+        "direct_p95": float(np.percentile(direct, 95)),
+        "excess_median": float(np.median(excess)),
+        "excess_p95": float(np.percentile(excess, 95)),
+        "share_interpolated_over_1.25x_direct": float(np.mean(interp > 1.25 * direct)),
     }
 
 
@@ -390,7 +390,7 @@ def domain_fit_study(
     table: xr.Dataset,
     seed: int,
     *,
-    stride: int = 2,
+    stride: int = 3,
     degree: int = 3,
     starts: int = 4,
     methods: Sequence[str] = ("nelder-mead", "lbfgsb"),
@@ -448,9 +448,13 @@ def domain_fit_study(
         ]
         cell_x = np.array([r.x for r in cell_fits])
         cell_vals = np.array([o.value(xi) for o, xi in zip(objectives, cell_x, strict=True)])
+        cell_err = np.array([o.relative_l2(xi) for o, xi in zip(objectives, cell_x, strict=True)])
         row["per_cell_from_start"] = {
             "total": float(cell_vals.sum()),
             "nfev_total": int(sum(r.nfev for r in cell_fits)),
+            "error_median": float(np.median(cell_err)),
+            "error_p95": float(np.percentile(cell_err, 95)),
+            "cells_worse_than_per_cell_x1.1": float(np.mean(cell_err > 1.1 * per_cell_err)),
         }
         runs.append(row)
     oracle_fits = {}
@@ -548,7 +552,7 @@ def _curves(tables: Mapping[str, tuple[xr.Dataset, Sequence[str]]], path: Path) 
     for ax in axes.ravel()[len(panels) :]:
         ax.axis("off")
     fig.tight_layout()
-    save_figure(fig, path, dpi=80)
+    save_figure(fig, path, dpi=72)
 
 
 def _bars(study: Mapping[str, Any], path: Path) -> None:
@@ -561,7 +565,7 @@ def _bars(study: Mapping[str, Any], path: Path) -> None:
     labels = [r["start"] for r in runs]
     series = {m: [r[m]["total"] for r in runs] for m in ("nelder-mead", "lbfgsb") if m in runs[0]}
     series["per-cell fits, same start"] = [r["per_cell_from_start"]["total"] for r in runs]
-    fig, ax = plt.subplots(figsize=(7.0, 3.6))
+    fig, ax = plt.subplots(figsize=(9.0, 3.6))
     width = 0.8 / len(series)
     for k, (name, vals) in enumerate(series.items()):
         ax.bar(np.arange(len(runs)) + k * width, vals, width, label=name)
@@ -575,8 +579,14 @@ def _bars(study: Mapping[str, Any], path: Path) -> None:
     )
     ax.set_xticks(np.arange(len(runs)) + 0.4 - width / 2, labels, fontsize=8)
     ax.set_ylabel("sum over cells of relative L2^2")
+    ax.plot(
+        np.arange(len(runs)) + 0.4 - width / 2,
+        [r["start_total"] for r in runs],
+        "kv",
+        label="start",
+    )
     ax.set_yscale("log")
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
     save_figure(fig, path, dpi=90)
 
@@ -661,14 +671,13 @@ def run_findings(
     eval_samples: int = 8192,
     workers: int | None = 2,
     seed: int = 0,
+    domain_fit_nfev: int = 8000,
     progress: Any = None,
 ) -> dict[str, Any]:
     """Fit, measure, draw; returns the numbers written to ``out/findings.json``."""
     import approxlab.fitting  # noqa: F401  (scipy before the BLAS limit: docs/ibl-fitting.md)
 
     from ..fitting.executors import single_threaded_blas
-    from ..references.ggx import alpha_from_roughness
-    from ..references.integrals import albedo
 
     grid = check_positive_int("grid", grid, owner="run_findings", minimum=3)
     out, work = Path(out), Path(work)
@@ -682,9 +691,7 @@ def run_findings(
     timings["fit_midpoints"] = time.perf_counter() - t0
     limits = single_threaded_blas()
     try:
-        result = _measure(
-            tables, lobes, direct, eval_samples, seed, timings, out, albedo, alpha_from_roughness
-        )
+        result = _measure(tables, lobes, direct, eval_samples, seed, domain_fit_nfev, timings, out)
     finally:
         limits.restore_original_limits()
     result["sizes"] = {
@@ -702,8 +709,11 @@ def run_findings(
     return result
 
 
-def _measure(tables, lobes, direct, eval_samples, seed, timings, out, albedo, alpha_of):
+def _measure(tables, lobes, direct, eval_samples, seed, domain_fit_nfev, timings, out):
     from ..cases.ggx_ibl_fit import summary
+    from ..fitting.table import ALBEDO_SAMPLES, with_albedo
+    from ..references.ggx import alpha_from_roughness as alpha_of
+    from ..references.integrals import albedo
 
     res: dict[str, Any] = {}
     t0 = time.perf_counter()
@@ -756,12 +766,17 @@ def _measure(tables, lobes, direct, eval_samples, seed, timings, out, albedo, al
     mids = cell_coords(mid_domain)
     mid_points = eval_point_sets(mids, eval_samples, EVAL_SEED + 1)
     g = mid_domain.grid()
-    e_mid = np.asarray(albedo(g["cos_theta"], alpha_of(g["roughness"]), samples=16384)).ravel()
+    e_mid = np.asarray(
+        albedo(g["cos_theta"], alpha_of(g["roughness"]), samples=ALBEDO_SAMPLES)
+    ).ravel()
     res["midpoints"] = {}
     mid_maps = []
     for variant, d in direct.items():
         study = midpoint_study(tables[variant], d, _model(d), mid_points, e_mid)
-        res["midpoints"][variant] = study["summary"]
+        res["midpoints"][variant] = {
+            "all": study["summary"],
+            "without_lowest_roughness": study["summary_without_lowest_roughness"],
+        }
         ratio = study["interpolated"] / study["direct"]
         mid_maps.append(
             (variant, xr.DataArray(ratio, dims=mid_domain.names, coords=mid_domain.coords()))
@@ -792,7 +807,9 @@ def _measure(tables, lobes, direct, eval_samples, seed, timings, out, albedo, al
         int(json.loads(tables["sg"].attrs["config_json"])["problem"]["objective"]["samples"]),
     )
     job = _job("combined-equal-energy", grid, samples, seed)
-    res["domain_fit"] = domain_fit_study(job.problem, tables["combined-equal-energy"], job.seed)
+    res["domain_fit"] = domain_fit_study(
+        job.problem, tables["combined-equal-energy"], job.seed, max_nfev=domain_fit_nfev
+    )
     timings["domain_fit"] = time.perf_counter() - t0
     _bars(res["domain_fit"], out / "domain-fit.png")
 
