@@ -5,8 +5,9 @@ The evaluation (:func:`run`):
 
 1. **Tables** (:func:`fit_tables`), all over (roughness, cos_theta) with the same sweep (per-cell
    fits, continuation from normal incidence towards grazing so parameters stay smooth):
-   ``hybrid-<T>`` for T = 1..4 taps (models/hybrid.py: a GGX tap + T - 1 SG taps; T = 1 is a
-   fitted split-sum), fitted to the lobe-space relative L2 error; ``hybrid-image-4`` the 4-tap
+   ``hybrid-<T>`` for T = 1..4 taps (models/hybrid.py, equal energy: a GGX tap + T - 1 SG taps;
+   T = 1 is a fitted split-sum), fitted to the lobe-space relative L2 error; ``hybrid-free-4``
+   the free-amplitude variant (docs/beyond-split-sum.md: why it loses); ``hybrid-image-4`` the 4-tap
    hybrid fitted to the expected image error over natural random environments
    (fitting/image_objective.py); ``combined-<T>``: the talk's combined model, equal energy, with
    T = 1..4 SG taps (``combined-4`` is the talk's final model).
