@@ -23,10 +23,13 @@ from approxlab.export.dds import read_dds
 from approxlab.export.shaders import (
     ChainConstants,
     dfg_dataset,
+    write_hybrid_shader,
     write_lobe_shader,
     write_split_sum_shader,
 )
 from approxlab.models import CombinedMultiLobe, IndependentMultiLobe
+from approxlab.models.hybrid import HybridLobes
+from approxlab.render.hybrid_shader import shade_hybrid
 from approxlab.render.lobe_shaders import guess_table, shade_lobes
 from approxlab.render.prefilter import prefilter_gaussian, prefilter_ggx
 from approxlab.render.scenes import sphere_scene
@@ -68,8 +71,9 @@ def env():
     return procedural_env(64)
 
 
-def _render(gl, path, layout, cube_name, chain, call, scene, uniforms):
-    """Shade ``scene`` with the exported file at ``path`` (its #version line is the runner's)."""
+def _render(gl, path, layout, cube_name, chain, call, scene, uniforms, extra_cubes=None):
+    """Shade ``scene`` with the exported file at ``path`` (its #version line is the runner's);
+    ``extra_cubes``: further {sampler name: chain} the shader reads (the hybrid's GGX chain)."""
     text = path.read_text()
     assert text.startswith("#version 450 core\n")
     body = text.split("\n", 1)[1]
@@ -79,7 +83,8 @@ def _render(gl, path, layout, cube_name, chain, call, scene, uniforms):
         f"{prefix}{k}": gl.texture2d(read_dds(path.with_name(f)))
         for k, f in enumerate(layout["files"])
     }
-    textures[cube_name] = gl.cubemap([c.faces for c in chain.chain.levels])
+    for name, c in {cube_name: chain, **(extra_cubes or {})}.items():
+        textures[name] = gl.cubemap([level.faces for level in c.chain.levels])
     uniforms = {k: v for k, v in uniforms.items() if k in source}
     try:
         out = gl.shade(
@@ -125,6 +130,34 @@ def test_lobe_models_gl_match_software(gl, sg_chain, tmp_path, name, roughness):
     )  # fmt: skip
     rel = _compare(img, shade_lobes(scene, sg_chain, table), scene.mask)
     assert rel.max() < 1e-4  # measured 1.2e-6: far inside, a convention error shows as O(1)
+
+
+HYBRID_MODELS = {
+    "hybrid-equal-energy": HybridLobes(3, amplitude="equal-energy"),
+    "hybrid-free": HybridLobes(2, amplitude="free"),
+    "hybrid-ggx-only": HybridLobes(0, amplitude="equal-energy"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(HYBRID_MODELS))
+@pytest.mark.parametrize("roughness", [0.2, 0.6])
+def test_hybrid_gl_matches_software(gl, env, sg_chain, tmp_path, name, roughness):
+    # The GGX tap reads the split-sum chain at the kernel's own level rule and the SG taps the
+    # Gaussian chain, as shade_hybrid does; the LUT holds mirror-relative angles, which both add
+    # acos(mu) back to (the shader by atan(sqrt(1 - mu^2), mu), ~2e-6 rad in float32).
+    ggx_chain = prefilter_ggx(env, size=16)
+    table = guess_table(HYBRID_MODELS[name], ibl_domain(6, 8), samples=128)
+    scene = sphere_scene(SIZE, roughness)
+    path = tmp_path / "hybrid.frag"
+    layout = write_hybrid_shader(
+        table, path, ChainConstants.of(sg_chain), ChainConstants.of(ggx_chain)
+    )
+    img = _render(
+        gl, path, layout, "sgChain", sg_chain, "hybridIBL(n, v.xyz, materialRoughness)", scene,
+        {"materialRoughness": roughness}, extra_cubes={"ggxChain": ggx_chain},
+    )  # fmt: skip
+    rel = _compare(img, shade_hybrid(scene, sg_chain, ggx_chain, table), scene.mask)
+    assert rel.max() < 1e-4  # measured 1.4e-5; dropping the mirror angle gives 0.6-4 (O(1))
 
 
 @pytest.mark.parametrize("direction", ["reflection", "dominant"])

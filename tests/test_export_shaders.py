@@ -14,14 +14,17 @@ from approxlab.export.luts import write_lut
 from approxlab.export.shaders import (
     ChainConstants,
     _axis_function,
+    export_table,
     gaussian_chain_constants,
     ggx_chain_constants,
+    hybrid_shader,
     lobe_shader,
     split_sum_shader,
     write_lobe_shader,
 )
 from approxlab.models import CombinedMultiLobe, IndependentMultiLobe, SphericalGaussian
 from approxlab.models.dfg_forms import FORM_NAMES
+from approxlab.models.hybrid import HybridLobes
 from approxlab.render.envmap import EnvMap
 from approxlab.render.lobe_shaders import guess_table
 from approxlab.render.prefilter import prefilter_gaussian, prefilter_ggx
@@ -72,6 +75,34 @@ def test_lobe_shaders_validate(tmp_path, name, lang):
         assert f"{channel['file']}.{channel['channel']} = {channel['variable']}" in text
     if lang == "hlsl":
         assert "vec3" not in text and "mix(" not in text and "uniform " not in text
+
+
+HYBRID = {
+    "hybrid-equal-energy": HybridLobes(3, amplitude="equal-energy"),
+    "hybrid-free": HybridLobes(1, amplitude="free"),
+    "hybrid-ggx-only": HybridLobes(0, amplitude="equal-energy"),
+}
+
+
+@needs_glslang
+@pytest.mark.parametrize("lang", ["glsl", "hlsl"])
+@pytest.mark.parametrize("name", sorted(HYBRID))
+def test_hybrid_shaders_validate(tmp_path, name, lang):
+    # export_table on the table file: a hybrid config_json gets the hybrid shader, with the
+    # Gaussian chain of 256-texel faces (lambda_0 = 256^2 / 16, levels 256 .. 1) and the GGX
+    # chain at half that size (alpha_0 = 2 / 128, levels until alpha_m = 2 / N_m reaches 1: N = 2)
+    table = guess_table(HYBRID[name], ibl_domain(3, 4), samples=64)
+    path = tmp_path / f"s.{lang}"
+    files = export_table(table.table, path, lang)
+    assert files[0] == path and all(f.is_file() for f in files)
+    _validate(path, lang, tmp_path)
+    text = path.read_text()
+    assert "SG_LAMBDA0 = 4096.0" in text and "SG_MAX_LEVEL = 8.0" in text
+    assert "GGX_ALPHA0 = 0.015625" in text and "GGX_MAX_LEVEL = 6.0" in text
+    assert text.count("read_ggxChain(") == 2  # its definition and the one GGX tap
+    assert f"LOBE_COUNT = {HYBRID[name].count};" in text
+    for variable in table.variables:  # the layout comment names every channel
+        assert f"= {variable} in" in text, variable
 
 
 def _dfg_layout(tmp_path, fmt=".dds"):
@@ -159,6 +190,12 @@ def test_bad_input(tmp_path):
         lobe_shader(SphericalGaussian(), layout, gaussian_chain_constants(8))
     with pytest.raises(ApproxlabError, match="must hold"):
         lobe_shader(CombinedMultiLobe(2, amplitude="free"), layout, gaussian_chain_constants(8))
+    with pytest.raises(ApproxlabError, match="must be a HybridLobes"):
+        hybrid_shader(
+            CombinedMultiLobe(2), layout, gaussian_chain_constants(8), ggx_chain_constants(8)
+        )
+    with pytest.raises(ApproxlabError, match="must hold"):
+        hybrid_shader(HybridLobes(1), layout, gaussian_chain_constants(8), ggx_chain_constants(8))
     with pytest.raises(ApproxlabError, match="exactly one of"):
         split_sum_shader(ggx_chain_constants(8))
     with pytest.raises(ApproxlabError, match="'lang' parameter of split_sum_shader"):

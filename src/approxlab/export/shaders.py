@@ -15,7 +15,10 @@ shaders exactly, so that tests/test_export_gl.py can hold the two to 1e-3:
   render/prefilter.py (level m holds the normalized-SG convolution of sharpness lambda_0 / 4^m);
 - split-sum (render/splitsum.py ``shade_split_sum``): textureLod(ggxChain, d, log_2(alpha /
   alpha_0)) times f0 scale + bias from the DFG LUT or from a published DFG form
-  (models/dfg_forms.py, emitted by models/expression.py's GLSL writer).
+  (models/dfg_forms.py, emitted by models/expression.py's GLSL writer);
+- hybrid (render/hybrid_shader.py ``shade_hybrid``): the LUT's mirror-relative angles plus
+  acos(mu), one GGX-chain read at log_2(max(ggx_alpha, ALPHA_MIN) / alpha_0) times the tap's
+  weight, then the combined row's SG taps.
 
 HLSL is produced from the same text by a fixed token map (vecN -> floatN, mix -> lerp, ...);
 texture reads are isolated in small per-language wrapper functions, the only code that differs.
@@ -284,6 +287,16 @@ def _main(lang: str, call: str, extra_uniforms: str = "") -> str:
     )
 
 
+_SG_LEVEL = """
+// Fractional chain level of sharpness lambda: log_4(lambda_0 / lambda), clamped.
+float sgLevel(float lambda)
+{
+    return clamp(0.5 * log2(SG_LAMBDA0 / lambda), 0.0, SG_MAX_LEVEL);
+}
+
+"""
+
+
 # --- lobe models --------------------------------------------------------------------------------
 
 
@@ -344,10 +357,8 @@ def lobe_shader(
         + _COMMON.format(tangent_eps=_num(TANGENT_EPS))
         + _axis_function(axes["roughness"], "roughnessTexcoord")
         + _axis_function(axes["cos_theta"], "cosThetaTexcoord")
-        + "\n// Fractional chain level of sharpness lambda: log_4(lambda_0 / lambda), clamped.\n"
-        "float sgLevel(float lambda)\n{\n"
-        "    return clamp(0.5 * log2(SG_LAMBDA0 / lambda), 0.0, SG_MAX_LEVEL);\n}\n\n"
-        "vec3 lobeIBL(vec3 N, vec3 V, float roughness)\n{\n"
+        + _SG_LEVEL
+        + "vec3 lobeIBL(vec3 N, vec3 V, float roughness)\n{\n"
         "    float mu = clamp(dot(N, V), 0.0, 1.0);\n"
         "    vec3 T = viewTangent(N, V);\n"
         "    vec3 B = cross(N, T);\n"
@@ -377,7 +388,14 @@ def _combined_derivation(model: CombinedMultiLobe) -> str:
     )
 
 
-def _combined_loop(model: CombinedMultiLobe, equal: bool) -> str:
+def _combined_loop(
+    model: CombinedMultiLobe,
+    equal: bool,
+    energy: str = "albedo",
+    start: str = "vec3(0.0, 0.0, 0.0)",
+) -> str:
+    """The SG row's taps; equal energy scales them to integrate to ``energy``, and the radiance
+    starts at ``start`` (the hybrid shader's GGX tap)."""
     lines = []
     if model.count == 1:
         lines.append("    float spreadAngle = 0.0;")
@@ -401,11 +419,13 @@ def _combined_loop(model: CombinedMultiLobe, equal: bool) -> str:
         "    }",
     ]
     if equal:
-        lines.append("    float scale = albedo / weightSum;  // tap weight = a_k 4 pi e(2 lambda)")
+        lines.append(
+            f"    float scale = {energy} / weightSum;  // tap weight = a_k 4 pi e(2 lambda)"
+        )
     else:
         lines.append("    float scale = peak * FOUR_PI * exprel(2.0 * sharpness);")
     lines += [
-        "    vec3 radiance = vec3(0.0, 0.0, 0.0);",
+        f"    vec3 radiance = {start};",
         "    for (int k = 0; k < LOBE_COUNT; ++k)",
         "    {",
         "        float beta = base + LOBE_OFFSETS[k] * spreadAngle;",
@@ -436,6 +456,112 @@ def _independent_loop(model: IndependentMultiLobe) -> str:
         ]
     lines.append("    return radiance;")
     return "\n".join(lines) + "\n"
+
+
+# --- hybrid: a GGX-chain tap plus SG taps (issue 10) ----------------------------------------------
+
+
+def hybrid_shader(
+    model: Any,
+    layout: dict[str, Any],
+    sg_chain: ChainConstants,
+    ggx_chain: ChainConstants,
+    *,
+    lang: str = "glsl",
+) -> str:
+    """Shader ``vec3 hybridIBL(vec3 N, vec3 V, float roughness)`` of a hybrid LUT (the ``layout``
+    of write_lut of a render.hybrid_shader.HybridTable: angles relative to the mirror angle).
+
+    Mirrors render/hybrid_shader.py ``shade_hybrid``: the LUT read as the lobe shaders', the
+    mirror angle acos(mu) added back to ``ggx_angle`` and ``base``, one tap of ``ggxChain`` at
+    level clamp(log_2(max(ggx_alpha, ALPHA_MIN) / alpha_0), 0, L - 1) (taps.GGXKernel.level)
+    times its weight, then the K SG taps of ``sgChain`` as the combined model's.
+    """
+    from ..models.hybrid import HybridLobes
+
+    owner = "hybrid_shader"
+    check_choice("lang", lang, LANGUAGES, owner=owner)
+    if not isinstance(model, HybridLobes):
+        raise ApproxlabError(
+            f"The 'model' parameter of {owner} must be a HybridLobes; got {type(model).__name__}."
+        )
+    equal = model.amplitude == "equal-energy"
+    variables = _lobe_variables(model, equal)
+    layout = _check_layout(layout, variables, owner)
+    res = _Resources(lang)
+    pages = len(layout["files"])
+    resources = "".join(res.lut(f"lobeLut{k}", k) for k in range(pages))
+    resources += res.cube("ggxChain", pages) + res.cube("sgChain", pages + 1)
+    fetch, reads = _reads(layout, variables, "lobeLut")
+    axes = {a["name"]: a for a in layout["axes"]}
+    consts = [
+        f"const float ALPHA_MIN = {_num(ALPHA_MIN)};",
+        f"const float GGX_ALPHA0 = {_num(ggx_chain.param0)};  // alpha of ggxChain level 0",
+        f"const float GGX_MAX_LEVEL = {_num(ggx_chain.levels - 1)};  // alpha_m = alpha_0 2^m",
+        f"const int LOBE_COUNT = {model.count};",
+        f"const float SG_LAMBDA0 = {_num(sg_chain.param0)};  // sharpness of sgChain level 0",
+        f"const float SG_MAX_LEVEL = {_num(sg_chain.levels - 1)};  // lambda_m = lambda_0 / 4^m",
+    ]
+    if model.count:
+        offsets = ", ".join(_num(o) for o in model.sg.offsets)
+        consts.append(f"const float LOBE_OFFSETS[{model.count}] = float[{model.count}]({offsets});")
+    if not equal:
+        weight = "ggx_weight"
+    else:  # w = share E; the SG row integrates to (1 - share) E
+        weight = "ggx_share * albedo" if model.count else "albedo"
+    # acos(mu) as atan(sqrt(1 - mu^2), mu): llvmpipe's acos is off by 1.6e-4 rad (see _UNIT)
+    lines = [
+        "    float mirror = atan(sqrt(max(0.0, 1.0 - mu * mu)), mu);  // acos(mu)",
+        "    ggx_angle += mirror;  // the LUT holds angles relative to the mirror angle",
+        "    float ggxLod = clamp(log2(max(ggx_alpha, ALPHA_MIN) / GGX_ALPHA0), 0.0, "
+        "GGX_MAX_LEVEL);",
+        "    vec3 ggxAxis = cos(ggx_angle) * N - sin(ggx_angle) * T;",
+        f"    vec3 ggxTap = ({weight}) * read_ggxChain(ggxAxis, ggxLod);",
+    ]
+    if model.count:
+        lines.append("    base += mirror;")
+        energy = "sgEnergy"
+        if equal:
+            lines.append("    float sgEnergy = (1.0 - ggx_share) * albedo;")
+        loop = _combined_loop(model.sg, equal, energy=energy, start="ggxTap")
+    else:
+        loop = "    return ggxTap;\n"
+    derivation = (
+        "// int L(l) [w k_a(d.l) / N(a) + sum_k a_k exp(lambda (axis_k.l - 1))] dl\n"
+        "//     = w Lp_ggx(d, a) + sum_k a_k 4 pi e(2 lambda) Lp_sg(axis_k, lambda): k_a the\n"
+        "// n = v = r GGX kernel of split-sum's chain, d = cos(ggx_angle) N - sin(ggx_angle) T;\n"
+        + (
+            "// equal energy: w = ggx_share E, the SG row integrates to (1 - ggx_share) E.\n"
+            if equal
+            else "// w = ggx_weight.\n"
+        )
+        + (_combined_derivation(model.sg) + "\n" if model.count else "")
+    )
+    header = (
+        f"// approxlab: {model!r}\n"
+        f"// Image-based lighting by one GGX-chain tap plus K = {model.count} Gaussian-chain taps\n"
+        "// (render/hybrid_shader.py shade_hybrid); generated by approxlab.export.shaders.\n"
+        f"{derivation}{_layout_table(layout)}\n"
+        "// Resources: lobeLut<k> = LUT page k (GL_LINEAR, CLAMP_TO_EDGE); ggxChain and sgChain =\n"
+        "// render/prefilter.py prefilter_ggx and prefilter_gaussian (LINEAR_MIPMAP_LINEAR,\n"
+        "// seamless cubes).\n"
+    )
+    body = (
+        "\n".join(consts)
+        + "\n"
+        + _COMMON.format(tangent_eps=_num(TANGENT_EPS))
+        + _axis_function(axes["roughness"], "roughnessTexcoord")
+        + _axis_function(axes["cos_theta"], "cosThetaTexcoord")
+        + _SG_LEVEL
+        + "vec3 hybridIBL(vec3 N, vec3 V, float roughness)\n{\n"
+        "    float mu = clamp(dot(N, V), 0.0, 1.0);\n"
+        "    vec3 T = viewTangent(N, V);\n"
+        "    vec2 uv = vec2(cosThetaTexcoord(mu), roughnessTexcoord(roughness));\n"
+        f"{fetch}\n{reads}\n" + "\n".join(lines) + "\n" + loop + "}\n"
+    )
+    return _assemble(
+        lang, header, resources, body, _main(lang, "hybridIBL(N, V, materialRoughness)")
+    )
 
 
 # --- split-sum ----------------------------------------------------------------------------------
@@ -566,6 +692,36 @@ def write_lobe_shader(
     return {**layout, "shader": str(path)}
 
 
+def write_hybrid_shader(
+    table: Any,
+    path: str | os.PathLike[str],
+    sg_chain: ChainConstants,
+    ggx_chain: ChainConstants,
+    *,
+    lang: str = "glsl",
+) -> dict[str, Any]:
+    """Write a render.hybrid_shader.HybridTable's shader to ``path`` and its LUT (DDS RGBA32F
+    pages + sidecar, the mirror-relative angles the shader expects) beside it; returns the
+    layout (with ``shader``)."""
+    from ..render.hybrid_shader import HybridTable
+
+    if not isinstance(table, HybridTable):
+        raise ApproxlabError(
+            f"The 'table' parameter of write_hybrid_shader must be a HybridTable; got "
+            f"{type(table).__name__}."
+        )
+    check_choice("lang", lang, LANGUAGES, owner="write_hybrid_shader")
+    layout = write_lut(
+        table.table,
+        lut_path_for(path),
+        variables=list(table.variables),
+        meanings=_lobe_meanings(table.model),
+        name="hybrid_lut",
+    )
+    write_text(path, hybrid_shader(table.model, layout, sg_chain, ggx_chain, lang=lang))
+    return {**layout, "shader": str(path)}
+
+
 def _lobe_meanings(model: Any) -> dict[str, str]:
     text = {
         "base": "signed angle (rad) of the lobe row's middle from N towards -T (mirror side)",
@@ -575,6 +731,10 @@ def _lobe_meanings(model: Any) -> dict[str, str]:
         "peak": "envelope peak amplitude A",
         "width": "Gaussian envelope width over the lobe index offsets",
         "albedo": "GGX directional albedo E(mu, alpha): the lobes' total integral",
+        "ggx_angle": "signed angle (rad) of the GGX tap from the mirror direction towards -T",
+        "ggx_alpha": "GGX kernel alpha of the tap: picks the GGX chain level",
+        "ggx_share": "share of the albedo the GGX tap carries (the SG taps carry the rest)",
+        "ggx_weight": "GGX tap weight (its sphere integral)",
     }
     out = {n: text[n] for n in (*model.param_names, "albedo") if n in text}
     for n in model.param_names:
@@ -623,7 +783,8 @@ _LUT_SUFFIX = {"exr": ".exr", "dds": ".dds", "png": ".png", "h": ".h"}
 
 
 def table_kind(table: xr.Dataset) -> str:
-    """'lobe' (a fitted lobe table: config_json names its model), 'dfg' (scale, bias) or 'ltc'."""
+    """'lobe' (a fitted lobe table, hybrid ones included: config_json names its model), 'dfg'
+    (scale, bias) or 'ltc'."""
     if "config_json" in table.attrs and "model" in str(table.attrs["config_json"]):
         return "lobe"
     if {"scale", "bias"} <= set(map(str, table.data_vars)):
@@ -653,10 +814,12 @@ def export_table(
     LTC tables: GLSL only, export/ltc_glsl.py with ltc_1.dds and ltc_2.dds beside it). The
     shaders' chain constants follow prefilter.py's rules for faces of ``chain_size`` texels at
     ``texels_per_width`` (defaults: 256 for the Gaussian chain, 128 for the GGX chain, the
-    prefilter defaults of a 1024 x 512 map). ``direction`` (split-sum only): 'reflection'
+    prefilter defaults of a 1024 x 512 map; a hybrid table's GGX chain is half the Gaussian
+    chain's size, as render/validate.py builds them). ``direction`` (split-sum only): 'reflection'
     (default) or 'dominant'. Other formats write the LUT itself (export/luts.py), ``out``'s
     extension matching the format.
     """
+    from ..render.hybrid_shader import HybridTable
     from ..render.lobe_shaders import lobe_table
 
     out = Path(out)
@@ -689,7 +852,11 @@ def export_table(
         source = lobes.table if lobes is not None else table
         layout = write_lut(source, out, variables=variables, dds_format=dds_format, name=kind)
         return [out.with_name(f) for f in layout["files"]]
-    if lobes is not None:
+    if isinstance(lobes, HybridTable):  # validate's chains: the GGX chain at half the size
+        sg_chain = gaussian_chain_constants(chain_size or 256, k)
+        ggx_chain = ggx_chain_constants(max(1, (chain_size or 256) // 2), k)
+        layout = write_hybrid_shader(lobes, out, sg_chain, ggx_chain, lang=fmt)
+    elif lobes is not None:
         chain = gaussian_chain_constants(chain_size or 256, k)
         layout = write_lobe_shader(lobes, out, chain, lang=fmt)
     else:
@@ -725,10 +892,12 @@ __all__ = [
     "export_table",
     "gaussian_chain_constants",
     "ggx_chain_constants",
+    "hybrid_shader",
     "lobe_shader",
     "lut_path_for",
     "split_sum_shader",
     "table_kind",
+    "write_hybrid_shader",
     "write_lobe_shader",
     "write_split_sum_shader",
 ]

@@ -37,6 +37,7 @@ from ..domain import Domain
 from ..errors import ApproxlabError
 from ..models.asg import AnisotropicSphericalGaussian
 from ..models.combined import CombinedMultiLobe
+from ..models.hybrid import HybridLobes
 from ..models.multilobe import IndependentMultiLobe
 from ..models.sg import SphericalGaussian
 from .envmap import EnvMap, check_envmap
@@ -316,13 +317,19 @@ def _model_of_problem_config(config: dict) -> Any:
 
 
 def lobe_table(table: xr.Dataset) -> LobeTable:
-    """A :class:`LobeTable` for a fitted table whose attrs carry its config (``config_json``)."""
+    """A :class:`LobeTable` for a fitted table whose attrs carry its config (``config_json``);
+    a hybrid model's is a render.hybrid_shader.HybridTable (a LobeTable subclass)."""
     if "config_json" not in table.attrs:
         raise ApproxlabError(
             "The table has no 'config_json' attribute naming its model; build a LobeTable "
             "with the model explicitly."
         )
-    return LobeTable(model_of_config(table.attrs["config_json"]), table)
+    model = model_of_config(table.attrs["config_json"])
+    if isinstance(model, HybridLobes):  # its shader also reads the GGX chain (hybrid_shader.py)
+        from .hybrid_shader import HybridTable
+
+        return HybridTable(model, table)
+    return LobeTable(model, table)
 
 
 def guess_table(model: Any, domain: Domain, *, samples: int = 1024, seed: int = 0) -> LobeTable:
@@ -358,11 +365,13 @@ def guess_table(model: Any, domain: Domain, *, samples: int = 1024, seed: int = 
     for i, name in enumerate(model.param_names):
         ds[name] = (domain.names, params[..., i])
     ds["albedo"] = (domain.names, energy)
-    return LobeTable(model, ds)
+    return lobe_table(ds)  # a HybridTable for a hybrid model
 
 
 def _model_section(model: Any) -> dict[str, Any]:
     """The [model] config section that :func:`model_of_config` turns back into ``model``."""
+    if isinstance(model, HybridLobes):
+        return {"name": "hybrid", **model.config}
     if isinstance(model, CombinedMultiLobe):
         return {
             "name": "combined",
