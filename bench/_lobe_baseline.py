@@ -1,10 +1,21 @@
-"""The naive baseline of the lobe-fit benchmarks: what a first fitter does.
+"""The naive baseline of the lobe-fit benchmarks: what a straightforward fitting script does.
 
-scipy Nelder-Mead (its default tolerances and budget) from a cold start (the model's guess), on
-an objective that re-evaluates the GGX lobe at every call: the pure-MC L2 sum
-sum_i w_i (g(l_i) - f(l_i))^2 on the cell's point set, f recomputed each time. The error of both
-fitters is the same relative L2 estimate on the same point set, so the comparison is at equal
-error.
+Per cell, exactly this (the timed part is all of it):
+
+1. the point set, in plain numpy: the engine's own recipe (90 % VNDF directions, 10 % uniform on
+   the sphere, scrambled Sobol with the cell's seed, balance-heuristic weights), drawn with the
+   array samplers ``sample_vndf``/``pdf_vndf`` of ``references.sampling``, so both fitters
+   integrate over the same directions and their errors are comparable cell by cell;
+2. the objective, the pure Monte Carlo L2 sum sum_i w_i (g(l_i) - f(l_i))^2, where every call
+   re-evaluates the GGX lobe f with ``references.ggx.lobe_reference`` (D G2 / (4 n.v) composed
+   from the public numpy pieces) and the model g with the library's ``model.eval``;
+3. ``scipy.optimize.minimize(method="Nelder-Mead", bounds=the model's box)`` with scipy's default
+   options (xatol = fatol = 1e-4, at most 200 x (parameters) iterations) from the model's guess
+   (a cold start: no scan, no continuation).
+
+The reported error is the engine's relative L2 estimate on the same point set (the engine's
+``relative_l2``, outside the timed part). ``variant="fused"`` swaps step 2's lobe for the fused
+numba kernel (``GGX.eval``), the baseline of the earlier measurement, kept as a second figure.
 """
 
 from __future__ import annotations
@@ -15,38 +26,67 @@ import numpy as np
 from scipy.optimize import minimize
 
 from approxlab.fitting.problem import LobeFitProblem
-from approxlab.references.ggx import alpha_from_roughness
-from approxlab.sphere import view_direction
+from approxlab.references.ggx import GGX, alpha_from_roughness, lobe_reference
+from approxlab.references.sampling import pdf_vndf, sample_vndf
+from approxlab.sphere import sobol_points, uniform_sphere, view_direction
 
 
-def naive_cell(problem: LobeFitProblem, coords: dict[str, float], seed: int) -> dict[str, float]:
+def _stream_seeds(seed: int, count: int) -> list[int]:
+    """The engine's per-strategy seeds (fitting.objectives), so the directions are the same."""
+    return [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(seed).spawn(count)]
+
+
+def naive_points(problem: LobeFitProblem, coords: dict[str, float], seed: int):
+    """(view, alpha, dirs, weights) of the cell, built with the numpy array samplers."""
+    v = view_direction(coords["cos_theta"])
+    alpha = float(alpha_from_roughness(coords["roughness"]))
+    n_uniform = round(problem.samples * problem.defensive)
+    n_vndf = problem.samples - n_uniform
+    s_vndf, s_uniform = _stream_seeds(seed, 2)
+    dirs = np.concatenate(
+        [
+            sample_vndf(v, alpha, sobol_points(n_vndf, 2, seed=s_vndf)),
+            uniform_sphere(sobol_points(n_uniform, 2, seed=s_uniform)),
+        ]
+    )
+    weights = 1.0 / (n_vndf * pdf_vndf(v, dirs, alpha) + n_uniform / (4.0 * np.pi))
+    return v, alpha, dirs, weights
+
+
+def naive_cell(
+    problem: LobeFitProblem, coords: dict[str, float], seed: int, variant: str = "numpy"
+) -> dict[str, float]:
     """Fit one cell the naive way; returns its wall time, evaluations and relative L2 error."""
     started = time.perf_counter()
-    objective = problem.objective(coords, seed)
-    points, model = objective.points, objective.model
-    lobe = points.reference
-    mu = coords["cos_theta"]
-    context = {
-        "view": view_direction(mu),
-        "alpha": float(alpha_from_roughness(coords["roughness"])),
-        "albedo": points.f1,
-    }
+    v, alpha, dirs, weights = naive_points(problem, coords, seed)
+    if variant == "numpy":
+        lobe = lambda: lobe_reference(v, dirs, alpha, g2=problem.g2)  # noqa: E731
+    else:
+        ggx = GGX(alpha=alpha, g2=problem.g2)
+        lobe = lambda: ggx.eval(v, dirs)  # noqa: E731
+    f1 = float(weights @ lobe())  # the albedo estimate the models' guess and bounds take
+    model = problem.cell_model(f1)
+    context = {"view": v, "alpha": alpha, "albedo": f1}
+    if getattr(model, "amplitude", None) == "equal-energy":
+        context.pop("albedo")  # the model carries it
     x0 = model.guess(**context)
     bounds = model.default_bounds(**context)
+    lo, hi = (np.array(b) for b in zip(*bounds, strict=True))
     count = [0]
 
     def l2(x: np.ndarray) -> float:
         count[0] += 1
-        f = lobe(points.dirs)  # the reference, again, at every call
-        g = model.eval(np.clip(x, *zip(*bounds, strict=True)), points.dirs)
-        return float(points.weights @ (g - f) ** 2)
+        f = lobe()  # the reference, again, at every call
+        g = model.eval(np.clip(x, lo, hi), dirs)
+        return float(weights @ (g - f) ** 2)
 
     res = minimize(l2, x0, method="Nelder-Mead", bounds=bounds)
-    x = np.clip(res.x, *zip(*bounds, strict=True))
+    seconds = time.perf_counter() - started
+    x = np.clip(res.x, lo, hi)
     return {
-        "seconds": time.perf_counter() - started,
+        "seconds": seconds,
         "nfev": count[0],
-        "error": objective.relative_l2(x),
+        "error": problem.objective(coords, seed).relative_l2(x),
     }
 
 

@@ -2,8 +2,9 @@
 amplitude, 32768 directions) on 2 cores, each against the naive baseline
 (bench/_lobe_baseline.py) on a subset of its cells in the same run.
 
-The engine's fit: L-BFGS-B with exact gradients in scaled coordinates, from the guess and the
-neighbour's solution along cos_theta. APPROXLAB_BENCH_GRID / _SUBSET shrink the run.
+The engine's fit: L-BFGS-B (bench_sg_sweep.ENGINE_OPTIONS) with exact gradients in scaled
+coordinates, from the guess and the neighbour's solution along cos_theta.
+APPROXLAB_BENCH_GRID / _SUBSET shrink the run.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ def main() -> dict:
     count = int(os.environ.get("APPROXLAB_BENCH_SUBSET", 8))
     domain = Domain([Axis("roughness", grid), Axis("cos_theta", grid)])
     out = {}
+    sg_bench = _sg_bench()
     with threadpool_limits(1):
         for amplitude in ("equal-energy", "free"):
             problem = LobeFitProblem(
@@ -40,10 +42,11 @@ def main() -> dict:
                 samples=32768,
                 norm="relative-l2",
                 method="lbfgsb",
+                options=sg_bench.ENGINE_OPTIONS,
                 starts=StartPlan(guess=True, continuation=True),
                 max_nfev=2000,
             )
-            for key, value in _sg_bench().compare(problem, domain, count).items():
+            for key, value in sg_bench.compare(problem, domain, count).items():
                 out[f"{amplitude}_{key}"] = value
     return out
 

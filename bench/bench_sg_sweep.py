@@ -2,9 +2,12 @@
 angle, sharpness, amplitude) fitted to the GGX lobe with 32768 directions per cell on 2 cores,
 against the naive baseline (bench/_lobe_baseline.py) on a subset of cells in the same run.
 
-The engine's fit: L-BFGS-B with the exact gradient of the closed-form relative L2 objective in
-Gauss-Newton-scaled coordinates, from the guess and the neighbour's solution (continuation along
-cos_theta). APPROXLAB_BENCH_GRID / _SUBSET shrink the run (the defaults are the issue's).
+The engine's fit: L-BFGS-B (ftol 1e-10, gtol 1e-8) with the exact gradient of the closed-form
+relative L2 objective in Gauss-Newton-scaled coordinates, from the guess and the neighbour's
+solution (continuation along cos_theta; the lower of the two wins). The baseline is
+bench/_lobe_baseline.py (numpy GGX re-evaluated at every call, scipy's default Nelder-Mead, cold
+starts), also run with the fused GGX kernel as a second figure. APPROXLAB_BENCH_GRID / _SUBSET
+shrink the run (the defaults are the issue's).
 """
 
 from __future__ import annotations
@@ -38,43 +41,55 @@ def _baseline():
 def compare(problem: LobeFitProblem, domain: Domain, subset_size: int, seed: int = 0) -> dict:
     """Sweep ``problem`` over ``domain`` on WORKERS processes and run the naive baseline on a
     subset of its cells (one process, so its cells/s is doubled for 2 cores: the baseline is
-    embarrassingly parallel too). Figures are ratios measured in this run."""
+    embarrassingly parallel too). Figures are ratios measured in this run; the load average
+    (1 min) is read before the sweep and after the baseline."""
     base = _baseline()
+    load_before = os.getloadavg()[0]
     with LocalExecutor(WORKERS) as executor:
         started = time.perf_counter()
         table = sweep(problem, domain, seed=seed, executor=executor, continuation="cos_theta",
                       direction="descending")  # fmt: skip
         wall = time.perf_counter() - started
-    naive = []
     flat_errors = table["error"].values.ravel()
-    ours = []
-    for flat, coords in base.subset(domain, subset_size):
-        naive.append(base.naive_cell(problem, coords, cell_seed(seed, flat)))
-        ours.append(float(flat_errors[flat]))
-    naive_seconds = sum(n["seconds"] for n in naive)
-    naive_cells_per_s = WORKERS * len(naive) / naive_seconds
-    cells_per_s = domain.size / wall
-    nfev = int(table["nfev"].values.sum())
-    naive_err = np.array([n["error"] for n in naive])
-    return {
+    picks = base.subset(domain, subset_size)
+    ours = np.array([float(flat_errors[flat]) for flat, _ in picks])
+    out = {
         "cells": domain.size,
         "samples": problem.samples,
         "wall_s": round(wall, 2),
-        "cells_per_s": round(cells_per_s, 2),
-        "evals_per_s": round(nfev / wall, 1),
-        "nfev_per_cell": round(nfev / domain.size, 1),
-        "naive_cells": len(naive),
-        "naive_cells_per_s_2cores": round(naive_cells_per_s, 3),
-        "naive_evals_per_s_2cores": round(
-            WORKERS * sum(n["nfev"] for n in naive) / naive_seconds, 1
-        ),
-        "naive_nfev_per_cell": round(float(np.mean([n["nfev"] for n in naive])), 1),
-        "speedup_cells_per_s": round(cells_per_s / naive_cells_per_s, 1),
+        "cells_per_s": round(domain.size / wall, 2),
+        "evals_per_s": round(int(table["nfev"].values.sum()) / wall, 1),
+        "nfev_per_cell": round(float(table["nfev"].values.mean()), 1),
+        "error_median_table": round(float(np.median(flat_errors)), 5),
+        "naive_cells": len(picks),
         "error_median_ours_subset": round(float(np.median(ours)), 5),
-        "error_median_naive_subset": round(float(np.median(naive_err)), 5),
-        "cells_ours_not_worse": int(np.sum(np.array(ours) <= naive_err * (1 + 1e-3))),
-        "error_worst_excess": round(float(np.max(np.array(ours) - naive_err)), 5),
     }
+    for variant in ("numpy", "fused"):
+        naive = [base.naive_cell(problem, c, cell_seed(seed, flat), variant) for flat, c in picks]
+        seconds = sum(n["seconds"] for n in naive)
+        naive_cells_per_s = WORKERS * len(naive) / seconds
+        err = np.array([n["error"] for n in naive])
+        tag = "naive" if variant == "numpy" else "naive_fused"
+        out |= {
+            f"{tag}_cells_per_s_2cores": round(naive_cells_per_s, 3),
+            f"{tag}_evals_per_s_2cores": round(
+                WORKERS * sum(n["nfev"] for n in naive) / seconds, 1
+            ),
+            f"{tag}_nfev_per_cell": round(float(np.mean([n["nfev"] for n in naive])), 1),
+            f"{tag}_error_median_subset": round(float(np.median(err)), 5),
+            f"speedup_vs_{tag}": round(domain.size / wall / naive_cells_per_s, 1),
+            f"cells_not_worse_vs_{tag}": int(np.sum(ours <= err * (1 + 1e-3))),
+            f"error_worst_excess_vs_{tag}": round(float(np.max(ours - err)), 5),
+        }
+    out["load_avg_1min_before_after"] = [round(load_before, 2), round(os.getloadavg()[0], 2)]
+    return out
+
+
+#: The engine's optimizer settings (measured on a 16 x 16 SG and free-combined grid: the
+#: registry's defaults ftol = 1e-13, gtol = 1e-10 sit at the rounding floor of the objective;
+#: 1e-10 / 1e-8 take 46 -> 32 (SG) and 134 -> 101 (combined free) evaluations per cell, and the
+#: per-cell errors move by < 2e-7 (SG); see docs/ibl-fitting.md).
+ENGINE_OPTIONS = {"ftol": 1e-10, "gtol": 1e-8}
 
 
 def main() -> dict:
@@ -88,6 +103,7 @@ def main() -> dict:
         samples=SAMPLES,
         norm="relative-l2",
         method="lbfgsb",
+        options=ENGINE_OPTIONS,
         starts=StartPlan(guess=True, continuation=True),
         max_nfev=2000,
     )
