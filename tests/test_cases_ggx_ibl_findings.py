@@ -216,3 +216,5 @@ def test_spread_summary_flags_and_lowest_roughness():
     assert out["artifact_share"] == pytest.approx(4 / 9)
     assert out["ratio_max"] == 2.0
     assert out["lowest_flagged_roughness"] == pytest.approx(dom["roughness"].values[1])
+    ds["artifact"] = (dom.names, np.zeros((3, 3), bool))
+    assert gf.spread_summary(ds)["lowest_flagged_roughness"] is None

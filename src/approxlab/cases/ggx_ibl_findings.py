@@ -39,6 +39,7 @@ import xarray as xr
 
 from ..domain import Axis, Domain
 from ..errors import ApproxlabError, check_positive_int
+from ..fitting.objectives import Objective
 
 #: Variants whose midpoint interpolation is measured (finding 1).
 MIDPOINT_VARIANTS = ("multilobe-independent", "combined-equal-energy")
@@ -47,8 +48,8 @@ LOBE_COUNTS = (1, 2, 4, 8)
 #: Seed of the independent evaluation point sets (the fits' cells use SeedSequence(0)).
 EVAL_SEED = 20150812
 #: Perturbation of the whole-domain starts, per parameter, in the polynomial's units (base and
-#: spread in radians, sharpness as a log ratio to the guess, width in lobe-index units): about
-#: the spread of the per-cell solutions around the guess.
+#: spread in radians, sharpness as a log ratio to the guess, width in lobe-index units): a
+#: realistic start error of ~3 degrees on the angles and ~30 % on sharpness and peak.
 PERTURBATION = {"base": 0.05, "spread": 0.05, "sharpness": 0.3, "width": 0.5, "peak": 0.3}
 #: Parameters the polynomial holds as log ratios to the guess (positive, spanning decades).
 LOG_PARAMETERS = ("sharpness", "peak")
@@ -235,7 +236,7 @@ def poly_basis(roughness: np.ndarray, mu: np.ndarray, degree: int) -> np.ndarray
     return np.stack(cols, -1)
 
 
-class PolynomialDomainObjective:
+class PolynomialDomainObjective(Objective):
     """Sum over cells of the per-cell objectives, with every parameter one polynomial over
     the domain: x_cj = clip(T_j(guess_cj, (B C)_cj)) with B the :func:`poly_basis` at the cells
     and C the (basis, parameter) coefficients (flattened, parameter-major). T_j is the offset
@@ -250,10 +251,6 @@ class PolynomialDomainObjective:
     """
 
     has_gradient = True
-    has_residuals = False
-    has_residual_jacobian = False
-    has_em_step = False
-    linear = False
 
     def __init__(
         self,
@@ -324,9 +321,6 @@ class PolynomialDomainObjective:
 
     def value(self, c: np.ndarray) -> float:
         return float(self.cell_values(c).sum())
-
-    def __call__(self, c: np.ndarray) -> float:
-        return self.value(c)
 
     def value_and_grad(self, c: np.ndarray) -> tuple[float, np.ndarray]:
         x, dx = self.cell_params(c)
@@ -479,16 +473,16 @@ def domain_fit_study(
 # --- 3.-5. maps and summaries ----------------------------------------------------------------
 
 
-def spread_summary(table: xr.Dataset) -> dict[str, float]:
+def spread_summary(table: xr.Dataset) -> dict[str, float | None]:
     """The share of cells flagged ``artifact`` (spread > lobe width), the largest ratio and
-    the lowest roughness of a flagged cell (nan when none is)."""
+    the lowest roughness of a flagged cell (None when none is: findings.json is strict JSON)."""
     ratio, flag = table["spread_ratio"].values, table["artifact"].values.astype(bool)
     r = xr.broadcast(table["roughness"], table["cos_theta"])[0].values
     return {
         "artifact_share": float(flag.mean()),
         "ratio_max": float(ratio.max()),
         "ratio_median": float(np.median(ratio)),
-        "lowest_flagged_roughness": float(r[flag].min()) if flag.any() else float("nan"),
+        "lowest_flagged_roughness": float(r[flag].min()) if flag.any() else None,
     }
 
 
@@ -705,7 +699,9 @@ def run_findings(
     result["timings_s"] = timings
     from ..atomic import write_text
 
-    write_text(out / "findings.json", json.dumps(result, indent=1, sort_keys=True) + "\n")
+    write_text(
+        out / "findings.json", json.dumps(result, indent=1, sort_keys=True, allow_nan=False) + "\n"
+    )
     return result
 
 
