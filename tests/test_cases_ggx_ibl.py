@@ -99,6 +99,32 @@ def test_second_run_reuses_every_step_and_tables_are_identical(tiny_run, tmp_pat
     assert html.count("<td>True</td>") == 4
 
 
+@pytest.mark.slow
+def test_hybrid_is_selectable_fitted_validated_and_exported(tmp_path):
+    # not in the default models (the quick preset's budget), chosen by name; 7-15 s
+    config = tmp_path / "hybrid.toml"
+    config.write_text(
+        TINY.replace('["asg", "combined-equal-energy", "combined-free"]', '["hybrid"]')
+    )
+    env = {**os.environ, "APPROXLAB_STORE": str(tmp_path / "runs.sqlite")}
+    res = approxlab("run", str(config), "--out", str(tmp_path / "out"), env=env)
+    assert res.returncode == 0, res.stderr
+    out = tmp_path / "out"
+    records = json.loads((out / "metrics.json").read_text())
+    assert {r["method"] for r in records} == {"split-sum", "split-sum-dominant", "hybrid"}
+    hybrid = {(r["env"], r["band"], r["metric"]) for r in records if r["method"] == "hybrid"}
+    assert len(hybrid) == 2 * 4 * 4  # two maps x (all + three bands) x four metrics
+    assert all(np.isfinite(r["value"]) for r in records if r["method"] == "hybrid")
+    # the built-in config's K = 3 SG taps (hybrid-4): the run's 'lobes' is the lobe models' K
+    config_json = read_table(out / "tables" / "hybrid.nc").attrs["config_json"]
+    model = json.loads(config_json)["problem"]["model"]
+    assert (model["name"], model["lobes"], model["amplitude"]) == ("hybrid", 3, "equal-energy")
+    for lang in ("glsl", "hlsl"):
+        shader = (out / "export" / f"hybrid.{lang}").read_text()
+        assert "hybridIBL(" in shader and "read_ggxChain(" in shader and "read_sgChain(" in shader
+    assert "hybrid" in (out / "report.html").read_text()
+
+
 @pytest.mark.parametrize(
     ("body", "message"),
     [

@@ -29,10 +29,11 @@ def test_every_builtin_config_validates_at_every_preset(name, preset):
     grid, samples = PRESETS[preset]["grid"], PRESETS[preset]["samples"]
     assert [a["size"] for a in cfg["domain"].values()] == [grid, grid]
     assert cfg["objective"]["samples"] == samples and cfg["objective"]["norm"] == "relative-l2"
-    expected = "lbfgsb" if name == "ggx-multilobe-independent" else "nelder-mead"
-    assert cfg["optimizer"]["method"] == expected
+    gradient = name in ("ggx-multilobe-independent", "ggx-hybrid")
+    assert cfg["optimizer"]["method"] == ("lbfgsb" if gradient else "nelder-mead")
     s = cfg["starts"]
-    assert (s["guess"], s["scan"], s["continuation"]) == (True, 1, "cos_theta")
+    scan = 0 if name == "ggx-hybrid" else 1  # beyond_split_sum.py's starts: guess + continuation
+    assert (s["guess"], s["scan"], s["continuation"]) == (True, scan, "cos_theta")
     assert build_job(cfg).domain.shape == (grid, grid)
     assert resolve_config(name, preset) == cfg
 
@@ -43,6 +44,9 @@ def test_variants_are_the_models_the_talk_tried():
     assert models["combined-equal-energy"]["amplitude"] == "equal-energy"
     assert models["combined-free"]["amplitude"] == "free"
     assert models["combined-artifact-free"]["artifact_free"] is True
+    # issue 10's hybrid-4: one GGX tap plus three SG taps, equal energy; lobes overrides K
+    assert models["hybrid"] == {"name": "hybrid", "lobes": 3, "amplitude": "equal-energy"}
+    assert builtin_config("ggx-hybrid", "quick", lobes=1)["model"]["lobes"] == 1
 
 
 def test_config_errors_name_what_is_allowed(tmp_path):

@@ -35,6 +35,7 @@ METHOD_ORDER = (
     "combined-equal-energy",
     "combined-free",
     "combined-artifact-free",
+    "hybrid",
 )
 
 

@@ -8,7 +8,8 @@ For every environment, scene and roughness this renders
 - one image per fitted table, named by its model (``asg``, ``multilobe-independent``,
   ``combined-equal-energy``, ``combined-free``, ``combined-artifact-free``, ``sg``), with the
   software lobe shaders of render/lobe_shaders.py (the single ASG by its ideal anisotropic
-  convolution);
+  convolution), and ``hybrid`` by render/hybrid_shader.py (its GGX tap reads the split-sum
+  chain, its SG taps the Gaussian chain);
 
 and writes, under ``out_dir/<env>/<scene>-r<roughness>/``: ``<method>.exr`` (linear) and
 ``<method>.png`` (tone-mapped), ``<method>-diff.png`` (|approximation - reference| relative to the
@@ -52,7 +53,10 @@ def method_of_model(model: Any) -> str:
         IndependentMultiLobe,
         SphericalGaussian,
     )
+    from ..models.hybrid import HybridLobes
 
+    if isinstance(model, HybridLobes):
+        return "hybrid"
     if isinstance(model, CombinedMultiLobe):
         if model.artifact_free:
             return "combined-artifact-free"
@@ -205,10 +209,13 @@ def _check_unique(name: str, values: list[Any]) -> None:
         )
 
 
-def _shade_table(scene: Scene, env: EnvMap, gaussian: Any, table: Any) -> np.ndarray:
+def _shade_table(scene: Scene, env: EnvMap, gaussian: Any, ggx: Any, table: Any) -> np.ndarray:
     from ..models import AnisotropicSphericalGaussian
+    from .hybrid_shader import HybridTable, shade_hybrid
     from .lobe_shaders import shade_asg_ideal, shade_lobes
 
+    if isinstance(table, HybridTable):  # its GGX tap reads split-sum's chain
+        return shade_hybrid(scene, gaussian, ggx, table)
     if isinstance(table.model, AnisotropicSphericalGaussian):
         return shade_asg_ideal(scene, env, table)
     return shade_lobes(scene, gaussian, table)
@@ -262,7 +269,7 @@ def validate(
                 sr.images["split-sum"] = shade_split_sum(scene, ggx, direction="reflection")
                 sr.images["split-sum-dominant"] = shade_split_sum(scene, ggx, direction="dominant")
                 for method, table in lobe_tables.items():
-                    sr.images[method] = _shade_table(scene, env, gaussian, table)
+                    sr.images[method] = _shade_table(scene, env, gaussian, ggx, table)
                 sr.exposure = auto_exposure(ref.image, scene.mask)
                 folder = out / env_name / f"{kind}-r{r:g}"
                 _write_scene(folder, sr)
