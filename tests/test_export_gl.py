@@ -160,6 +160,31 @@ def test_hybrid_gl_matches_software(gl, env, sg_chain, tmp_path, name, roughness
     assert rel.max() < 1e-4  # measured 1.4e-5; dropping the mirror angle gives 0.6-4 (O(1))
 
 
+@pytest.mark.slow
+def test_fitted_hybrid_runtime_table_gl_matches_software(gl, env, sg_chain, tmp_path):
+    # The main job's path: the built-in ggx-hybrid config fitted (3 x 3 cells, 256 directions),
+    # its runtime table (resampled, with E) through export_table, on GL against shade_hybrid.
+    from approxlab.cases.ggx_ibl_fit import builtin_config, lut_domain, runtime_table
+    from approxlab.export.shaders import export_table
+    from approxlab.fitting.config import build_job, make_model
+    from approxlab.render.lobe_shaders import lobe_table
+
+    config = builtin_config("ggx-hybrid", "quick", grid=3, samples=256)
+    fitted = build_job(config).run(None)
+    table = runtime_table(fitted, make_model(config["model"]), lut_domain(3))
+    ggx_chain = prefilter_ggx(env, size=16)
+    path = tmp_path / "hybrid.frag"
+    files = export_table(table, path, "glsl", chain_size=32)
+    layout = {"files": [f.name for f in files[1:]]}
+    scene = sphere_scene(SIZE, 0.45)
+    img = _render(
+        gl, path, layout, "sgChain", sg_chain, "hybridIBL(n, v.xyz, materialRoughness)", scene,
+        {"materialRoughness": 0.45}, extra_cubes={"ggxChain": ggx_chain},
+    )  # fmt: skip
+    want = shade_hybrid(scene, sg_chain, ggx_chain, lobe_table(table))
+    assert _compare(img, want, scene.mask).max() < 1e-4
+
+
 @pytest.mark.parametrize("direction", ["reflection", "dominant"])
 def test_split_sum_gl_matches_software(gl, env, tmp_path, direction):
     chain = prefilter_ggx(env, size=16)
