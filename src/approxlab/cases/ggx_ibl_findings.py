@@ -589,15 +589,21 @@ def _bars(study: Mapping[str, Any], path: Path) -> None:
 
 
 def _tables(work: Path, grid: int, samples: int, workers: int | None, seed: int, progress):
-    """Fit (or resume) every variant at K = 4 and combined equal-energy at the other K."""
-    from ..cases.ggx_ibl_fit import VARIANTS, fit_ibl_tables
+    """Fit (or resume) every talk variant at K = 4 and combined equal-energy at the other K."""
+    from ..cases.ggx_ibl_fit import TALK_VARIANTS, fit_ibl_tables
     from ..fitting.table import read_table
 
     size = {"grid": grid, "samples": samples}
     paths = fit_ibl_tables(
-        "quick", work / "tables" / "K4", workers=workers, seed=seed, progress=progress, **size
+        "quick",
+        work / "tables" / "K4",
+        models=TALK_VARIANTS,
+        workers=workers,
+        seed=seed,
+        progress=progress,
+        **size,
     )
-    tables = {v: read_table(paths[v]) for v in VARIANTS}
+    tables = {v: read_table(paths[v]) for v in TALK_VARIANTS}
     lobes = {4: tables["combined-equal-energy"]}
     for k in LOBE_COUNTS:
         if k != 4:

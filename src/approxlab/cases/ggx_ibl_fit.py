@@ -34,15 +34,17 @@ from ..domain import Axis, Domain
 from ..errors import ApproxlabError, check_choice, check_positive_int
 
 CONFIG_DIR = Path(__file__).with_name("configs")
-VARIANTS = (
+#: The talk's models (ideas 1-3), the set its findings are measured on (cases/ggx_ibl_findings.py).
+TALK_VARIANTS = (
     "sg",
     "asg",
     "multilobe-independent",
     "combined-equal-energy",
     "combined-free",
     "combined-artifact-free",
-    "hybrid",
 )
+#: Every built-in config: the talk's models and issue 10's hybrid.
+VARIANTS = (*TALK_VARIANTS, "hybrid")
 #: preset -> (cells per axis, directions per cell)
 PRESETS: dict[str, dict[str, int]] = {
     "quick": {"grid": 32, "samples": 4096},
