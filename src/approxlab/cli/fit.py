@@ -77,7 +77,7 @@ def register(app: typer.Typer) -> None:
             typer.Argument(
                 help="The fit's TOML config, or a built-in name (ggx-sg, ggx-asg, "
                 "ggx-multilobe-independent, ggx-combined-equal-energy, ggx-combined-free, "
-                "ggx-combined-artifact-free)."
+                "ggx-combined-artifact-free, ggx-hybrid)."
             ),
         ],
         out: Annotated[Path, typer.Option("--out", help="Output folder (table.nc, checkpoint).")],
