@@ -29,7 +29,7 @@ def test_every_builtin_config_validates_at_every_preset(name, preset):
     grid, samples = PRESETS[preset]["grid"], PRESETS[preset]["samples"]
     assert [a["size"] for a in cfg["domain"].values()] == [grid, grid]
     assert cfg["objective"]["samples"] == samples and cfg["objective"]["norm"] == "relative-l2"
-    gradient = name in ("ggx-multilobe-independent", "ggx-hybrid")
+    gradient = name in ("ggx-asg", "ggx-multilobe-independent", "ggx-hybrid")
     assert cfg["optimizer"]["method"] == ("lbfgsb" if gradient else "nelder-mead")
     s = cfg["starts"]
     scan = 0 if name == "ggx-hybrid" else 1  # beyond_split_sum.py's starts: guess + continuation
