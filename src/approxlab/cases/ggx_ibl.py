@@ -77,8 +77,8 @@ PRESETS: dict[str, dict[str, Any]] = {
 SETTINGS: dict[str, str] = {
     "grid": "cells along roughness and along cos_theta of the fitted tables",
     "samples": "importance-sampled directions per cell in the fitting objective",
-    "lobes": "K, the lobes of the multi-lobe models (1..8)",
-    "models": "which variants to fit (cases/ggx_ibl_fit.VARIANTS)",
+    "lobes": "K of the multi-lobe and combined models (1..8; the hybrid keeps its config's 3)",
+    "models": "which variants to fit (cases/ggx_ibl_fit.VARIANTS; 'hybrid' only when named)",
     "environments": "'procedural', a built-in map name or EXR/HDR file paths",
     "roughness": "the roughness values rendered in validation, each in [0, 1]",
     "scenes": "validation scenes: 'sphere' and/or 'plane'",
