@@ -44,7 +44,6 @@ def test_gbuffer_reaches_every_pixel_unchanged(gl):
 
 def test_cubemap_lookup_matches_software_seamless_bilinear(gl):
     rng = np.random.default_rng(1)
-    size = 8
     levels = [Cubemap(rng.uniform(0.1, 2.0, size=(6, s, s, 3))) for s in (8, 4, 2, 1)]
     chain = MipChain(levels)
     n, _, m = _gbuffer(40, 40, seed=2)
