@@ -112,3 +112,34 @@ def test_tiny_end_to_end_run(tmp_path):
     # a second run reuses the fitted tables
     again = bss.fit_tables(tmp_path, names=["hybrid-1"], grid=3, samples=64, workers=1)
     assert "fit_seconds" in again["hybrid-1"].attrs
+
+
+def test_registered_as_a_case_with_presets(tmp_path, monkeypatch):
+    """`approxlab run beyond-split-sum` runs the evaluation at a preset, on the maps present."""
+    from approxlab.cases import run_case
+
+    tiny = {
+        "grid": 3,
+        "samples": 64,
+        "size": 24,
+        "spp": 8,
+        "roughness": (0.5,),
+        "highlights": (35.0,),
+        "env_height": 64,
+        "tables": ("hybrid-1",),
+        "workers": 1,
+    }
+    monkeypatch.setitem(bss.PRESETS, "quick", tiny)
+    monkeypatch.setattr(bss, "available_maps", lambda: ["studio"])
+    seen = []
+    summary = run_case(
+        "beyond-split-sum",
+        tmp_path,
+        preset="quick",
+        progress=lambda label, done, total: seen.append((label, done)),
+    )
+    assert summary == tmp_path / "summary.json"
+    assert json.loads(summary.read_text())["settings"]["maps"] == ["studio"]
+    assert (tmp_path / "pareto.png").stat().st_size > 0
+    assert seen and all(label.startswith("beyond-split-sum ") for label, _ in seen)
+    assert [d for _, d in seen] == list(range(1, len(seen) + 1))

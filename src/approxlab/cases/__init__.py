@@ -24,6 +24,7 @@ CaseRunner = Callable[..., Path]
 CASES: dict[str, str] = {
     "ggx-ibl": "approxlab.cases.ggx_ibl:run",
     "dfg": "approxlab.cases.dfg:run",
+    "beyond-split-sum": "approxlab.cases.beyond_split_sum:run_case",
     "acquire-preview": "approxlab.cases.acquire_preview:run",
 }
 

@@ -507,6 +507,45 @@ def run(
     return {**result, "kept": kept, "tables": fitted}
 
 
+#: The presets of ``approxlab run beyond-split-sum``: quick is a smoke-sized run of the whole
+#: evaluation; full is the run docs/beyond-split-sum.md reports.
+PRESETS: dict[str, dict[str, Any]] = {
+    "quick": {"grid": 8, "samples": 2048, "size": 48, "spp": 64, "roughness": (0.3, 0.6),
+              "highlights": (35.0, 80.0), "env_height": 128},
+    "full": {"grid": 16, "samples": 4096, "size": 96, "spp": 256, "roughness": ROUGHNESS,
+             "highlights": HIGHLIGHTS_DEG, "env_height": 256},
+}  # fmt: skip
+
+
+def available_maps() -> list[str]:
+    """The CC0 maps present here: all five with the shared data folder, else the shipped one."""
+    found = [m for m in MAP_NAMES if (SHARED_MAPS / f"{m}.exr").is_file()]
+    return found or ["studio"]
+
+
+def run_case(
+    out_dir: str | os.PathLike[str],
+    preset: str = "quick",
+    progress: Callable[[str, int, int | None], None] | None = None,
+) -> Path:
+    """``approxlab run beyond-split-sum``: the evaluation at a preset on the maps available;
+    writes metrics.json, summary.json and pareto.png into ``out_dir``; returns summary.json."""
+    from ..errors import check_choice
+
+    check_choice("preset", preset, PRESETS)
+    out = Path(out_dir)
+    steps = [0]
+
+    def step(message: str) -> None:  # the CLI's progress(label, done, total); total unknown
+        steps[0] += 1
+        if progress is not None:
+            progress(f"beyond-split-sum {message}", steps[0], None)
+
+    result = run(out, maps=available_maps(), progress=step, **PRESETS[preset])
+    pareto_figure(result["pareto"], out / "pareto.png")
+    return out / "summary.json"
+
+
 __all__ = [
     "HIGHLIGHTS_DEG",
     "MAP_NAMES",
@@ -522,6 +561,7 @@ __all__ = [
     "render_case",
     "rotation_y",
     "run",
+    "run_case",
     "summarize",
     "targets",
 ]
