@@ -37,8 +37,6 @@ from approxlab.render.splitsum import dfg_table, shade_split_sum
 
 from ._export_fixtures import procedural_env
 
-glrunner = pytest.importorskip("approxlab.export.glrunner")
-
 #: The runner's G-buffer main, calling the exported function (the file's own main is off).
 GBUFFER_MAIN = """
 uniform float materialRoughness;
@@ -54,16 +52,6 @@ void main()
 """
 SIZE = 64
 TOLERANCE, SHARE = 1e-3, 0.999
-
-
-@pytest.fixture(scope="module")
-def gl():
-    try:
-        runner = glrunner.GLRunner()
-    except Exception as exc:  # no EGL driver on this machine
-        pytest.skip(f"no headless OpenGL: {exc}")
-    yield runner
-    runner.release()
 
 
 @pytest.fixture(scope="module")

@@ -1,21 +1,8 @@
 """The GL runner against the software conventions: G-buffer pass-through and cubemap lookups."""
 
 import numpy as np
-import pytest
 
 from approxlab.render.cubemap import Cubemap, MipChain
-
-glrunner = pytest.importorskip("approxlab.export.glrunner")
-
-
-@pytest.fixture(scope="module")
-def gl():
-    try:
-        runner = glrunner.GLRunner()
-    except Exception as exc:  # no EGL driver on this machine
-        pytest.skip(f"no headless OpenGL: {exc}")
-    yield runner
-    runner.release()
 
 
 def _gbuffer(h=24, w=32, seed=0):

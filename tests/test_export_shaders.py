@@ -155,17 +155,6 @@ AXES = [
 ]
 
 
-@pytest.fixture(scope="module")
-def gl():
-    glrunner = pytest.importorskip("approxlab.export.glrunner")
-    try:
-        runner = glrunner.GLRunner()
-    except Exception as exc:
-        pytest.skip(f"no headless OpenGL: {exc}")
-    yield runner
-    runner.release()
-
-
 def test_texcoord_functions_mirror_axis_to_index_on_gl(gl):
     # Values across (and beyond) each axis; the GL result must be (to_index + 0.5) / size.
     values = np.linspace(0.0, 1.0, 16)
