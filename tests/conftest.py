@@ -1,8 +1,16 @@
-"""Fixtures shared by several test files."""
+"""Fixtures and markers shared by several test files."""
 
 import os
+import shutil
 
 import pytest
+
+#: glslangValidator (Debian glslang-tools): skips where missing, except under CI (.ci/run
+#: installs it), where its absence must not turn the shader validation into a silent pass.
+GLSLANG = shutil.which("glslangValidator")
+needs_glslang = pytest.mark.skipif(
+    GLSLANG is None and not os.environ.get("CI"), reason="glslang-tools not installed"
+)
 
 
 @pytest.fixture(scope="module")

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import shutil
 import subprocess
 
 import numpy as np
@@ -20,6 +19,8 @@ from approxlab.export.ltc import (
 )
 from approxlab.export.ltc_glsl import ltc_glsl_source, write_ltc_glsl
 from approxlab.models.ltc import polygon_integral_minv, sphere_form_factor
+
+from .conftest import needs_glslang
 
 
 @pytest.fixture(scope="module")
@@ -87,7 +88,7 @@ def test_lookup_at_texel_centres_gives_the_cell_integral(published):
         assert got == pytest.approx(want, rel=1e-10)
 
 
-@pytest.mark.skipif(shutil.which("glslangValidator") is None, reason="glslang-tools not installed")
+@needs_glslang
 def test_glsl_compiles(tmp_path):
     shader = (
         "#version 330 core\n"

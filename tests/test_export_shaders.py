@@ -2,7 +2,6 @@
 texcoord functions mirror Axis.to_index on a real GL driver, the chain constants are
 prefilter.py's, and the code carries its constants, derivation and layout."""
 
-import shutil
 import subprocess
 
 import numpy as np
@@ -29,8 +28,7 @@ from approxlab.render.envmap import EnvMap
 from approxlab.render.lobe_shaders import guess_table
 from approxlab.render.prefilter import prefilter_gaussian, prefilter_ggx
 
-GLSLANG = shutil.which("glslangValidator")
-needs_glslang = pytest.mark.skipif(GLSLANG is None, reason="glslang-tools not installed")
+from .conftest import GLSLANG, needs_glslang
 
 MODELS = {
     "combined-equal-energy": CombinedMultiLobe(4),
