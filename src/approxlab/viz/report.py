@@ -32,7 +32,7 @@ td:first-child,th:first-child{text-align:left}
 figure{display:inline-block;margin:6px 12px 6px 0;vertical-align:top}
 figcaption{font-size:12px;color:#555;max-width:640px}
 img{max-width:100%;image-rendering:pixelated}
-.flipper img{cursor:pointer;border:1px solid #ccc}
+.flipper img{cursor:pointer;border:1px solid #ccc;width:384px;max-width:100%;height:auto}
 .flipper button{margin:2px;padding:3px 10px;font-size:12px;cursor:pointer}
 .flipper button.on{background:#1d2733;color:#fff}
 pre{background:#f5f5f5;padding:8px;font-size:12px;overflow-x:auto}
