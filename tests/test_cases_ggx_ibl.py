@@ -188,3 +188,50 @@ def test_report_in_headless_chromium(tiny_run):
         driver.save_screenshot(str(ARTIFACTS / "ggx-ibl-report.png"))
         assert console_errors(driver) == []
         assert network_requests(driver) == []
+
+
+def _checkpointed_cells(root: Path) -> int:
+    import sqlite3
+
+    total = 0
+    for db in root.glob("cache/fit-*/checkpoints/*/checkpoint.sqlite"):
+        try:
+            with sqlite3.connect(f"file:{db}?mode=ro", uri=True) as con:
+                total += con.execute("SELECT COUNT(*) FROM cells").fetchone()[0]
+        except sqlite3.Error:  # the file is being created
+            pass
+    return total
+
+
+@pytest.mark.slow
+def test_killed_run_resumes_to_the_same_tables(tiny_run, tmp_path):
+    """SIGKILL the main job once some fitted cells are checkpointed; a rerun finishes it and its
+    tables equal an uninterrupted run's bit for bit."""
+    import signal
+    import time
+
+    root, config, env, _, _ = tiny_run
+    out = tmp_path / "killed"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "approxlab.cli", "run", str(config), "--out", str(out)],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    deadline = time.monotonic() + 300
+    while _checkpointed_cells(out) < 2 and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert proc.poll() is None, "the run finished before it could be interrupted"
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not (out / "report.html").exists()
+    done_before = _checkpointed_cells(out)
+    assert done_before >= 2
+    res = approxlab("run", str(config), "--out", str(out), env=env)
+    assert res.returncode == 0, res.stderr
+    for name in ("combined-equal-energy", "combined-free", "asg"):
+        a = read_table(root / "a" / "tables" / f"{name}.nc")
+        b = read_table(out / "tables" / f"{name}.nc")
+        for var in a.data_vars:
+            np.testing.assert_array_equal(a[var].values, b[var].values)
