@@ -191,7 +191,9 @@ class Run:
         return max(abs(c(x)) for c in self.constraints)
 
     def _offer(self, x: np.ndarray, fun: float) -> None:
-        key = (max(0.0, self._violation(x) - FEASIBILITY_TOL), fun)
+        # Without constraints the violation term is max(0, 0 - tol) = 0: skip computing it.
+        violation = max(0.0, self._violation(x) - FEASIBILITY_TOL) if self.constraints else 0.0
+        key = (violation, fun)
         if key < self._best_key:
             self._best_key, self.best_x, self.best_fun = key, x.copy(), fun
 
@@ -219,11 +221,11 @@ class Run:
     def fun_and_grad(self, z: np.ndarray) -> tuple[float, np.ndarray]:
         """Value and exact gradient in z (chain rule through the parameter map)."""
         self._spend()
-        x = self.map.full(z)
+        x, jac = self.map.full_and_jacobian(z)
         value, gx = self.objective.value_and_grad(x)
         self.njev += 1
         self._record(x, float(value))
-        return float(value), self.map.jacobian(z).T @ np.asarray(gx, dtype=np.float64)
+        return float(value), jac.T @ np.asarray(gx, dtype=np.float64)
 
     def grad(self, z: np.ndarray) -> np.ndarray:
         """Gradient in z: exact when the objective has one, else central differences (each of
@@ -252,11 +254,11 @@ class Run:
 
     def residual_jac(self, z: np.ndarray) -> np.ndarray:
         self._spend()
-        x = self.map.full(z)
+        x, dx = self.map.full_and_jacobian(z)
         r, jac = self.objective.residuals_and_jacobian(x)
         self.njev += 1
         self._record(x, float(r @ r))
-        return np.asarray(jac, dtype=np.float64) @ self.map.jacobian(z)
+        return np.asarray(jac, dtype=np.float64) @ dx
 
     def scipy_constraints(self) -> list[dict[str, Any]]:
         """The native constraints as scipy dicts in z."""

@@ -362,6 +362,11 @@ class ParameterMap:
         self._up = ~np.isfinite(lo) & np.isfinite(hi)
         self._ties = [parameters[i] for i in parameters.tie_order]
         self._exact = not self.solved and all(isinstance(p.tie, TieExpression) for p in self._ties)
+        # Hot-path constants (the map is evaluated once or twice per objective call): the
+        # Jacobian's free-entry positions and the unit derivative of the untransformed map.
+        self._diag = (self.free, np.arange(self.size))
+        self._ones = np.ones(self.size)
+        self._ones.flags.writeable = False
 
     @property
     def size(self) -> int:
@@ -382,8 +387,8 @@ class ParameterMap:
     def _values(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Free values and d(value)/dz (diagonal) at internal z."""
         z = np.asarray(z, dtype=np.float64)
-        if not self.transform:
-            return z.copy(), np.ones_like(z)
+        if not self.transform:  # callers copy v into the full vector and only read d
+            return z, self._ones
         v, d = z.copy(), np.ones_like(z)
         lo, hi, m = self.lower, self.upper, self._two
         v[m] = lo[m] + (hi[m] - lo[m]) * (np.sin(z[m]) + 1.0) / 2.0
@@ -414,6 +419,8 @@ class ParameterMap:
     # -- full vector -----------------------------------------------------------------------------
     def _apply_ties(self, x: np.ndarray, jac: np.ndarray | None) -> None:
         """Fill tied entries of x in place (and their Jacobian rows when ``jac`` is given)."""
+        if not self._ties:
+            return
         names = self.parameters.names
         index = {n: i for i, n in enumerate(names)}
         values = dict(zip(names, x.tolist(), strict=True))
@@ -467,10 +474,18 @@ class ParameterMap:
                 e[j] = h
                 jac[:, j] = (self.full(z + e) - self.full(z - e)) / (2.0 * h)
             return jac
+        return self.full_and_jacobian(z)[1]
+
+    def full_and_jacobian(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(full(z), jacobian(z))`` with the transforms evaluated once (what a value-and-gradient
+        call needs). With exact ties the tie pass that fills the Jacobian rows also fills x, with
+        the same arithmetic as :meth:`full`, so both are bit-identical to the separate calls."""
+        if not self._exact:
+            return self.full(z), self.jacobian(z)
         x = self.base.copy()
         v, d = self._values(z)
         x[self.free] = v
         jac = np.zeros((self.base.size, self.size))
-        jac[self.free, np.arange(self.size)] = d
+        jac[self._diag] = d
         self._apply_ties(x, jac)
-        return jac
+        return x, jac

@@ -64,7 +64,11 @@ class ScaledObjective(Objective):
         object.__setattr__(self, "linear", bool(self.objective.linear))
 
     def x(self, z: np.ndarray) -> np.ndarray:
-        return np.clip(np.asarray(z, dtype=np.float64) * self.scale, self.lower, self.upper)
+        # = np.clip(z * scale, lower, upper) (clip is max then min, NaN propagates in both), in
+        # place on the one fresh product: np.clip's dispatch costs more than the arithmetic here.
+        y = np.multiply(z, self.scale, dtype=np.float64)
+        np.maximum(y, self.lower, out=y)
+        return np.minimum(y, self.upper, out=y)
 
     def value(self, z: np.ndarray) -> float:
         return self.objective.value(self.x(z))
