@@ -305,6 +305,19 @@ def _lobe_variables(model: Any, equal_energy: bool) -> tuple[str, ...]:
     return (*names, "albedo") if equal_energy else names
 
 
+def _lobe_prelude(consts: list[str], axes: dict[str, Any]) -> str:
+    """What every LUT-driven lobe shader starts with: its constants, the shared helpers, the
+    LUT texcoord functions of its axes and the SG chain's level rule."""
+    return (
+        "\n".join(consts)
+        + "\n"
+        + _COMMON.format(tangent_eps=_num(TANGENT_EPS))
+        + _axis_function(axes["roughness"], "roughnessTexcoord")
+        + _axis_function(axes["cos_theta"], "cosThetaTexcoord")
+        + _SG_LEVEL
+    )
+
+
 def lobe_shader(
     model: Any, layout: dict[str, Any], chain: ChainConstants, *, lang: str = "glsl"
 ) -> str:
@@ -352,13 +365,7 @@ def lobe_shader(
         "// of render/prefilter.py prefilter_gaussian (LINEAR_MIPMAP_LINEAR, seamless cube).\n"
     )
     body = (
-        "\n".join(consts)
-        + "\n"
-        + _COMMON.format(tangent_eps=_num(TANGENT_EPS))
-        + _axis_function(axes["roughness"], "roughnessTexcoord")
-        + _axis_function(axes["cos_theta"], "cosThetaTexcoord")
-        + _SG_LEVEL
-        + "vec3 lobeIBL(vec3 N, vec3 V, float roughness)\n{\n"
+        _lobe_prelude(consts, axes) + "vec3 lobeIBL(vec3 N, vec3 V, float roughness)\n{\n"
         "    float mu = clamp(dot(N, V), 0.0, 1.0);\n"
         "    vec3 T = viewTangent(N, V);\n"
         "    vec3 B = cross(N, T);\n"
@@ -547,13 +554,7 @@ def hybrid_shader(
         "// seamless cubes).\n"
     )
     body = (
-        "\n".join(consts)
-        + "\n"
-        + _COMMON.format(tangent_eps=_num(TANGENT_EPS))
-        + _axis_function(axes["roughness"], "roughnessTexcoord")
-        + _axis_function(axes["cos_theta"], "cosThetaTexcoord")
-        + _SG_LEVEL
-        + "vec3 hybridIBL(vec3 N, vec3 V, float roughness)\n{\n"
+        _lobe_prelude(consts, axes) + "vec3 hybridIBL(vec3 N, vec3 V, float roughness)\n{\n"
         "    float mu = clamp(dot(N, V), 0.0, 1.0);\n"
         "    vec3 T = viewTangent(N, V);\n"
         "    vec2 uv = vec2(cosThetaTexcoord(mu), roughnessTexcoord(roughness));\n"
