@@ -25,7 +25,7 @@ import xarray as xr
 
 from ..errors import ApproxlabError
 from ..models.hybrid import HybridLobes
-from .lobe_shaders import AXES, LobeTable, _image, _masked, model_lobes
+from .lobe_shaders import LobeTable, _image, _masked, model_lobes
 from .prefilter import GaussianChain, GGXChain
 from .scenes import Scene
 from .taps import Tap, sg_lobe_weight
@@ -61,25 +61,14 @@ class HybridTable(LobeTable):
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "table", mirror_relative(self.table))
+        super().__post_init__()
+
+    def _check_model(self) -> None:
         if not isinstance(self.model, HybridLobes):
             raise ApproxlabError(
                 "The 'model' parameter of HybridTable must be a HybridLobes; got "
                 f"{type(self.model).__name__}."
             )
-        missing = [n for n in self.variables if n not in self.table.data_vars]
-        if missing:
-            raise ApproxlabError(
-                f"The table for {self.model!r} lacks the variable(s) {missing}; it has "
-                f"{sorted(map(str, self.table.data_vars))}."
-            )
-        for name in self.variables:
-            if tuple(map(str, self.table[name].dims)) != AXES:
-                raise ApproxlabError(
-                    f"The table variable {name!r} must have dims {list(AXES)}; got "
-                    f"{list(map(str, self.table[name].dims))}."
-                )
-            if not np.all(np.isfinite(self.table[name].values)):
-                raise ApproxlabError(f"The table variable {name!r} holds non-finite values.")
 
 
 def hybrid_table(table: xr.Dataset, lobes: int | None = None) -> HybridTable:

@@ -57,13 +57,19 @@ class LobeTable:
     table: xr.Dataset = field(repr=False)
 
     def __post_init__(self) -> None:
-        model = self.model
-        if not isinstance(model, (*LOBE_MODELS, AnisotropicSphericalGaussian)):
+        self._check_model()
+        self._check_variables()
+
+    def _check_model(self) -> None:
+        if not isinstance(self.model, (*LOBE_MODELS, AnisotropicSphericalGaussian)):
             raise ApproxlabError(
                 "The 'model' parameter of LobeTable must be a CombinedMultiLobe, "
                 "IndependentMultiLobe, SphericalGaussian or AnisotropicSphericalGaussian; got "
-                f"{type(model).__name__}."
+                f"{type(self.model).__name__}."
             )
+
+    def _check_variables(self) -> None:
+        model = self.model
         missing = [n for n in self.variables if n not in self.table.data_vars]
         if missing:
             raise ApproxlabError(
