@@ -124,6 +124,20 @@ def check_lobe_count(owner: str, lobes: object) -> int:
     return int(lobes)
 
 
+def check_target_albedo(owner: str, albedo: object, amplitude: str) -> float | None:
+    """The equal-energy models' target integral E(mu, alpha): None, or a finite positive number
+    given with ``amplitude='equal-energy'`` (a free-amplitude model has no target)."""
+    if albedo is None:
+        return None
+    if amplitude != "equal-energy":
+        raise ApproxlabError(
+            f"The 'albedo' parameter of {owner} applies to amplitude='equal-energy' "
+            f"only; got albedo={albedo!r} with amplitude={amplitude!r}."
+        )
+    return float(check_range("albedo", albedo, 0.0, np.inf, owner=owner, low_open=True,
+                             high_open=True))  # fmt: skip
+
+
 def axis_from_angles(angle: np.ndarray, elevation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Unit axes (..., 3) and their derivatives d axis / d(angle, elevation), shape (..., 2, 3)."""
     sa, ca = np.sin(angle), np.cos(angle)

@@ -34,6 +34,7 @@ from .base import (
     amplitude_max,
     cell_context,
     check_lobe_count,
+    check_target_albedo,
     clip_to_bounds,
     exprel,
     guess_sharpness,
@@ -72,18 +73,7 @@ class CombinedMultiLobe(SGMixture):
                 f"got {artifact_free!r}."
             )
         self.artifact_free = artifact_free
-        if albedo is not None:
-            if self.amplitude != "equal-energy":
-                raise ApproxlabError(
-                    f"The 'albedo' parameter of {self.name} applies to amplitude='equal-energy' "
-                    f"only; got albedo={albedo!r} with amplitude={amplitude!r}."
-                )
-            albedo = float(
-                check_range(
-                    "albedo", albedo, 0.0, np.inf, owner=self.name, low_open=True, high_open=True
-                )
-            )
-        self.albedo = albedo
+        self.albedo = check_target_albedo(self.name, albedo, self.amplitude)
         self.offsets = np.arange(self.count) - (self.count - 1) / 2.0
         names = ["base"]
         if self.count >= 2:

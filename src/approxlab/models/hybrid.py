@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import ApproxlabError, check_choice, check_range
+from ..errors import ApproxlabError, check_choice
 from ..references.ggx import ALPHA_MIN
 from ..render.taps import GGXKernel
 from .base import (
@@ -41,6 +41,7 @@ from .base import (
     cell_context,
     check_dirs,
     check_params,
+    check_target_albedo,
     clip_to_bounds,
     mirror_angle,
 )
@@ -83,17 +84,7 @@ class HybridLobes:
             )
         self.count = int(lobes)
         self.amplitude = check_choice("amplitude", amplitude, AMPLITUDE_MODES, owner=self.name)
-        if albedo is not None:
-            if self.amplitude != "equal-energy":
-                raise ApproxlabError(
-                    f"The 'albedo' parameter of {self.name} applies to amplitude='equal-energy' "
-                    f"only; got albedo={albedo!r} with amplitude={amplitude!r}."
-                )
-            albedo = float(
-                check_range("albedo", albedo, 0.0, np.inf, owner=self.name, low_open=True,
-                            high_open=True)
-            )  # fmt: skip
-        self.albedo = albedo
+        self.albedo = check_target_albedo(self.name, albedo, self.amplitude)
         self.kernel = GGXKernel()
         equal = self.amplitude == "equal-energy"
         # equal energy: the SG row is the combined equal-energy model at unit albedo, scaled by
