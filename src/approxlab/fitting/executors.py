@@ -58,6 +58,10 @@ def available_cores() -> int:
 
 def single_threaded_blas() -> Any:
     """Limit BLAS to one thread until ``.restore_original_limits()`` or the ``with`` block ends."""
+    # threadpoolctl limits only the libraries loaded when it is called: scipy ships its own
+    # OpenBLAS beside numpy's, loaded by scipy.linalg (which scipy.optimize imports), so load it
+    # first or the optimizers' BLAS calls would still use every core.
+    import scipy.linalg  # noqa: F401
     from threadpoolctl import threadpool_limits
 
     return threadpool_limits(limits=1, user_api="blas")
