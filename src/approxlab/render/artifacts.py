@@ -38,7 +38,7 @@ from scipy import ndimage
 
 from ..errors import ApproxlabError, check_positive_int, check_range
 from .envmap import LUMINANCE_WEIGHTS
-from .tonemap import check_image
+from .tonemap import check_image, check_image_pair
 
 
 @dataclass(frozen=True)
@@ -133,13 +133,7 @@ def radial_artifacts(
     the image's smaller side; ``sigma`` (pixels, 0 for none) blurs the difference first.
     """
     owner = "radial_artifacts"
-    ref = check_image("reference", reference, owner=owner)
-    tst = check_image("test", test, owner=owner)
-    if ref.shape != tst.shape:
-        raise ApproxlabError(
-            f"The 'test' parameter of {owner} must have the reference's shape {ref.shape}; "
-            f"got {tst.shape}."
-        )
+    ref, tst = check_image_pair(reference, test, owner=owner)
     m = _mask(mask, ref.shape, owner)
     n_angles = check_positive_int("n_angles", n_angles, owner=owner, minimum=4)
     check_positive_int("cutoff", cutoff, owner=owner, minimum=0)

@@ -25,7 +25,7 @@ import numpy as np
 from scipy import ndimage
 
 from ..errors import ApproxlabError, check_choice, check_range
-from .tonemap import TONEMAPS, check_image, to_ldr
+from .tonemap import TONEMAPS, check_image_pair, to_ldr
 
 if TYPE_CHECKING:
     from .scenes import Scene
@@ -63,17 +63,6 @@ def band_masks(theta_v_deg: Any, mask: Any | None = None) -> dict[str, np.ndarra
     return out
 
 
-def _pair(reference: Any, test: Any, owner: str) -> tuple[np.ndarray, np.ndarray]:
-    ref = check_image("reference", reference, owner=owner)
-    tst = check_image("test", test, owner=owner)
-    if ref.shape != tst.shape:
-        raise ApproxlabError(
-            f"The 'test' parameter of {owner} must have the reference's shape {ref.shape}; "
-            f"got {tst.shape}."
-        )
-    return ref, tst
-
-
 def _mask(mask: Any | None, shape: tuple[int, ...], owner: str) -> np.ndarray:
     m = np.ones(shape[:2], bool) if mask is None else np.asarray(mask, bool)
     if m.shape != shape[:2]:
@@ -99,7 +88,7 @@ def flip_map(reference: Any, test: Any, *, mode: str = "hdr", ppd: float = FLIP_
 
     check_choice("mode", mode, ("hdr", "ldr"), owner="flip_map")
     check_range("ppd", ppd, 0.0, np.inf, owner="flip_map", low_open=True, high_open=True)
-    ref, tst = _pair(reference, test, "flip_map")
+    ref, tst = check_image_pair(reference, test, owner="flip_map")
     if mode == "hdr":
         if ref.min() < 0 or tst.min() < 0:
             raise ApproxlabError("HDR-FLIP needs non-negative images; got negative values.")
@@ -126,14 +115,14 @@ def flip(reference: Any, test: Any, *, mode: str = "hdr", mask: Any | None = Non
 
 def rel_mse(reference: Any, test: Any, *, mask: Any | None = None, eps: float = REL_MSE_EPS):
     """Mean of (t - r)^2 / (r^2 + eps) over masked pixels and channels."""
-    ref, tst = _pair(reference, test, "rel_mse")
+    ref, tst = check_image_pair(reference, test, owner="rel_mse")
     check_range("eps", eps, 0.0, np.inf, owner="rel_mse", low_open=True, high_open=True)
     return _mean_over((tst - ref) ** 2 / (ref * ref + eps), _mask(mask, ref.shape, "rel_mse"))
 
 
 def psnr(reference: Any, test: Any, *, mask: Any | None = None, peak: float = 1.0) -> float:
     """10 log10(peak^2 / MSE) over masked pixels and channels; +inf for identical images."""
-    ref, tst = _pair(reference, test, "psnr")
+    ref, tst = check_image_pair(reference, test, owner="psnr")
     check_range("peak", peak, 0.0, np.inf, owner="psnr", low_open=True, high_open=True)
     mse = _mean_over((tst - ref) ** 2, _mask(mask, ref.shape, "psnr"))
     if mse == 0.0:
@@ -148,7 +137,7 @@ def ssim_map(reference: Any, test: Any, *, data_range: float = 1.0, sigma: float
     local Gaussian-weighted means and (co)variances, C1 = (0.01 L)^2, C2 = (0.03 L)^2. The window
     is truncated at 3.5 sigma (11 x 11 for sigma 1.5, as in the paper); borders are reflected.
     """
-    ref, tst = _pair(reference, test, "ssim_map")
+    ref, tst = check_image_pair(reference, test, owner="ssim_map")
     check_range("data_range", data_range, 0.0, np.inf, owner="ssim_map", low_open=True)
     check_range("sigma", sigma, 0.0, np.inf, owner="ssim_map", low_open=True, high_open=True)
     c1, c2 = (0.01 * data_range) ** 2, (0.03 * data_range) ** 2
@@ -189,7 +178,7 @@ def image_metrics(
     for m in metrics:
         check_choice("metrics", m, METRICS, owner="image_metrics")
     check_choice("tonemap", tonemap, TONEMAPS, owner="image_metrics")
-    ref, tst = _pair(reference, test, "image_metrics")
+    ref, tst = check_image_pair(reference, test, owner="image_metrics")
     masks = band_masks(scene.theta_v_deg, scene.mask)
     ldr_ref = to_ldr(ref, operator=tonemap, exposure=exposure)
     ldr_tst = to_ldr(tst, operator=tonemap, exposure=exposure)

@@ -43,6 +43,18 @@ def check_image(name: str, image: Any, *, owner: str) -> np.ndarray:
     return arr
 
 
+def check_image_pair(reference: Any, test: Any, *, owner: str) -> tuple[np.ndarray, np.ndarray]:
+    """``reference`` and ``test`` checked by :func:`check_image` and of one shape, or raise."""
+    ref = check_image("reference", reference, owner=owner)
+    tst = check_image("test", test, owner=owner)
+    if ref.shape != tst.shape:
+        raise ApproxlabError(
+            f"The 'test' parameter of {owner} must have the reference's shape {ref.shape}; "
+            f"got {tst.shape}."
+        )
+    return ref, tst
+
+
 def tonemap(image: Any, *, operator: str = "aces", exposure: float = 0.0) -> np.ndarray:
     """Display-linear values in [0, 1] of a linear HDR ``image`` (H, W, 3); exposure in stops."""
     check_choice("operator", operator, TONEMAPS, owner="tonemap")
