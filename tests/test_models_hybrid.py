@@ -6,8 +6,8 @@ import pytest
 from approxlab.errors import ApproxlabError
 from approxlab.fitting.problem import LobeFitProblem
 from approxlab.models.hybrid import HybridLobes, dominant_angle
+from approxlab.models.kernels import GGXKernel
 from approxlab.render.splitsum import dominant_direction
-from approxlab.render.taps import GGXKernel
 from approxlab.sphere import view_direction
 
 

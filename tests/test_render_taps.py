@@ -5,10 +5,11 @@ import pytest
 from scipy.integrate import quad
 
 from approxlab.errors import ApproxlabError
+from approxlab.models.kernels import GGXKernel, SGKernel
 from approxlab.references.ggx import ndf
 from approxlab.render.envmap import EnvMap
 from approxlab.render.prefilter import convolve_brute_force, prefilter_gaussian, prefilter_ggx
-from approxlab.render.taps import GGXKernel, SGKernel, Tap, kernel_of, sg_lobe_weight
+from approxlab.render.taps import Tap, kernel_of, sg_lobe_weight
 
 from ._export_fixtures import procedural_env
 

@@ -481,8 +481,8 @@ def hybrid_shader(
 
     Mirrors render/hybrid_shader.py ``shade_hybrid``: the LUT read as the lobe shaders', the
     mirror angle acos(mu) added back to ``ggx_angle`` and ``base``, one tap of ``ggxChain`` at
-    level clamp(log_2(max(ggx_alpha, ALPHA_MIN) / alpha_0), 0, L - 1) (taps.GGXKernel.level)
-    times its weight, then the K SG taps of ``sgChain`` as the combined model's.
+    level clamp(log_2(max(ggx_alpha, ALPHA_MIN) / alpha_0), 0, L - 1) (GGXKernel.level in
+    models/kernels.py) times its weight, then the K SG taps of ``sgChain`` as the combined model's.
     """
     from ..models.hybrid import HybridLobes
 

@@ -5,7 +5,7 @@ The lobe is the sum of what the shader reads (render/hybrid_shader.py):
     g(l) = w k_a(d . l) / N(a)  +  sum_k a_k exp(lambda (mu_k . l - 1)),
 
 - the **GGX tap**: k_a is the n = v = r GGX kernel of the split-sum chain
-  (:class:`approxlab.render.taps.GGXKernel`, k(c) = D_a(h) max(c, 0) with (n.h)^2 = (1 + c) / 2)
+  (:class:`approxlab.models.kernels.GGXKernel`, k(c) = D_a(h) max(c, 0) with (n.h)^2 = (1 + c) / 2)
   at kernel alpha ``ggx_alpha``, normalized by its closed-form sphere integral N(a) exactly as the
   chain's levels are (a level holds int L k / int k), and oriented along
   d = axis(``ggx_angle``) in the plane of incidence; ``ggx_weight`` w is the tap's weight, i.e.
@@ -34,7 +34,6 @@ import numpy as np
 
 from ..errors import ApproxlabError, check_choice
 from ..references.ggx import ALPHA_MIN
-from ..render.taps import GGXKernel
 from .base import (
     AMPLITUDE_HEADROOM,
     axis_from_angles,
@@ -46,6 +45,7 @@ from .base import (
     mirror_angle,
 )
 from .combined import AMPLITUDE_MODES, CombinedMultiLobe
+from .kernels import GGXKernel
 
 GGX_NAMES = ("ggx_angle", "ggx_alpha", "ggx_weight")
 #: Share of the albedo the guess gives the GGX tap when there are SG taps.

@@ -7,158 +7,25 @@ render/prefilter.py). A lobe whose shape is w K_p(d . l) therefore integrates ag
     int L(l) w K_p(d . l) dl = w Lp(d, p),                                       (tap)
 
 one texture read. The kernel decides what the lobe looks like, so the fit of a model that the
-shader reads through taps must use exactly that kernel; each kernel here carries its closed-form
+shader reads through taps must use exactly that kernel; each kernel carries its closed-form
 integrals (the unnormalized shape's sphere integral, the normalized kernel's square integral) so
 that an objective can use them without sampling, and so hybrid models (a GGX tap plus SG taps)
 are a list of taps, not a new shader.
 
-Kernels (c = d . l):
-
-- :class:`SGKernel` (the Gaussian chain): k(c) = exp(lambda (c - 1)), the SG of DESIGN.md;
-  int k = 4 pi e(2 lambda), int k^2 = 4 pi e(4 lambda), e(x) = (1 - exp(-x)) / x.
-- :class:`GGXKernel` (the split-sum chain, Karis 2013's n = v = r assumption):
-  k(c) = D(h) max(c, 0) with h the half vector of d and l, (n.h)^2 = x = (1 + c) / 2. Reflecting
-  about h maps d omega_l = 4 (n.h) d omega_h = 4 pi dx, so with b = alpha^2 - 1 and
-  D = alpha^2 / (pi (1 + b x)^2)
-
-      int k   = 4 alpha^2 int_{1/2}^{1} (2x - 1) / (1 + b x)^2 dx
-              = (4 / b^2) (2 alpha^2 ln(2 alpha^2 / (1 + alpha^2)) - b),
-      int k^2 = (4 alpha^4 / pi) int_{1/2}^{1} (2x - 1)^2 / (1 + b x)^4 dx
-              = (4 alpha^4 / (pi b^3)) [-4 / y + 2 (2 + b) / y^2 - (2 + b)^2 / (3 y^3)]_{y0}^{y1},
-
-  y = 1 + b x from y0 = 1 + b / 2 to y1 = alpha^2 (substitute y in the rational integrand). Both
-  cancel catastrophically as alpha -> 1 (b -> 0), where the series
-  int (2x - 1) x^n dx, expanded from (1 + b x)^-m = sum_n C(n + m - 1, m - 1) (-b x)^n, is used
-  instead for |b| < SERIES_RADIUS.
+The kernels and their closed forms live in :mod:`approxlab.models.kernels` (the fitted models
+need them without a renderer).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from math import comb
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
-from ..errors import ApproxlabError, check_directions, check_range
-from ..models.base import exprel
+from ..errors import ApproxlabError, check_directions
+from ..models.kernels import GGXKernel, Kernel, SGKernel
 from .prefilter import GaussianChain, GGXChain
-
-FOUR_PI = 4.0 * np.pi
-#: Below this |alpha^2 - 1| the GGX kernel integrals use their power series (40 terms: the
-#: remainder is below 0.25^40 * 40^3 = 5e-20 relative).
-SERIES_RADIUS = 0.25
-_SERIES_TERMS = 40
-
-
-class Kernel(Protocol):
-    """The normalized kernel of one prefiltered chain."""
-
-    name: str
-    param_name: str
-
-    def shape(self, param: Any, cos: Any) -> np.ndarray: ...
-    def norm(self, param: Any) -> np.ndarray: ...
-    def square_integral(self, param: Any) -> np.ndarray: ...
-    def level(self, chain: Any, param: Any) -> np.ndarray: ...
-
-
-def _moments(b: np.ndarray, power: int, square: bool) -> np.ndarray:
-    """sum_n C(n + p - 1, p - 1) (-b)^n int_{1/2}^1 (2x - 1)^(1 + square) x^n dx (|b| small)."""
-    total = np.zeros_like(b)
-    for n in range(_SERIES_TERMS):
-        # int_{1/2}^{1} (2x - 1) x^n dx and int (2x - 1)^2 x^n dx, from the monomials x^(n+k).
-        def mono(k: int, n: int = n) -> float:
-            return (1.0 - 0.5 ** (n + k + 1)) / (n + k + 1)
-
-        m = 4 * mono(2) - 4 * mono(1) + mono(0) if square else 2 * mono(1) - mono(0)
-        total = total + comb(n + power - 1, power - 1) * (-b) ** n * m
-    return total
-
-
-@dataclass(frozen=True)
-class SGKernel:
-    """Normalized SG kernel of the Gaussian chain; ``param`` is the sharpness lambda > 0."""
-
-    name: str = "gaussian"
-    param_name: str = "sharpness"
-
-    def _check(self, param: Any) -> np.ndarray:
-        return np.asarray(
-            check_range(
-                "sharpness", param, 0.0, np.inf, owner="SGKernel", low_open=True, high_open=True
-            ),
-            np.float64,
-        )
-
-    def shape(self, param: Any, cos: Any) -> np.ndarray:
-        """Unnormalized k(c) = exp(lambda (c - 1)) (peak 1)."""
-        lam = self._check(param)
-        return np.exp(lam * (np.asarray(cos, np.float64) - 1.0))
-
-    def norm(self, param: Any) -> np.ndarray:
-        """int k over the sphere, 4 pi e(2 lambda)."""
-        return FOUR_PI * exprel(2.0 * self._check(param))[0]
-
-    def square_integral(self, param: Any) -> np.ndarray:
-        """int (k / int k)^2 over the sphere, e(4 lambda) / (4 pi e(2 lambda)^2)."""
-        lam = self._check(param)
-        return exprel(4.0 * lam)[0] / (FOUR_PI * exprel(2.0 * lam)[0] ** 2)
-
-    def level(self, chain: GaussianChain, param: Any) -> np.ndarray:
-        """The chain's fractional mip level for sharpness lambda (prefilter.py's rule)."""
-        return chain.sharpness_to_level(self._check(param))
-
-
-@dataclass(frozen=True)
-class GGXKernel:
-    """The n = v = r GGX kernel of the split-sum chain; ``param`` is GGX alpha in (0, 1]."""
-
-    name: str = "ggx"
-    param_name: str = "alpha"
-
-    def _check(self, param: Any) -> np.ndarray:
-        return np.asarray(
-            check_range("alpha", param, 0.0, 1.0, owner="GGXKernel", low_open=True), np.float64
-        )
-
-    def shape(self, param: Any, cos: Any) -> np.ndarray:
-        """Unnormalized k(c) = D(h) max(c, 0), (n.h)^2 = (1 + c) / 2."""
-        a2 = self._check(param) ** 2
-        c = np.asarray(cos, np.float64)
-        den = 0.5 * (1.0 + c) * (a2 - 1.0) + 1.0
-        return np.where(c > 0.0, a2 / (np.pi * den * den) * np.maximum(c, 0.0), 0.0)
-
-    def norm(self, param: Any) -> np.ndarray:
-        """int k over the sphere (module docstring): 1 at alpha = 1, -> 4 as alpha -> 0."""
-        a2 = self._check(param) ** 2
-        b = a2 - 1.0
-        small = np.abs(b) < SERIES_RADIUS
-        bs = np.where(small, 0.5, b)  # any non-small value keeps the closed form finite
-        closed = 4.0 / bs**2 * (2.0 * a2 * np.log1p(bs / (2.0 + bs)) - bs)
-        return np.where(small, 4.0 * a2 * _moments(np.where(small, b, 0.0), 2, False), closed)
-
-    def square_integral(self, param: Any) -> np.ndarray:
-        """int (k / int k)^2 over the sphere (module docstring)."""
-        alpha = self._check(param)
-        a2 = alpha**2
-        b = a2 - 1.0
-        small = np.abs(b) < SERIES_RADIUS
-        bs = np.where(small, 0.5, b)
-        c = 2.0 + bs
-
-        def prim(y: np.ndarray) -> np.ndarray:
-            return -4.0 / y + 2.0 * c / y**2 - c * c / (3.0 * y**3)
-
-        closed = (prim(1.0 + bs) - prim(1.0 + 0.5 * bs)) / bs**3
-        series = _moments(np.where(small, b, 0.0), 4, True)
-        raw = 4.0 * a2 * a2 / np.pi * np.where(small, series, closed)
-        return raw / self.norm(alpha) ** 2
-
-    def level(self, chain: GGXChain, param: Any) -> np.ndarray:
-        """The chain's fractional mip level for alpha (log2(alpha / alpha_0), clamped)."""
-        return chain.roughness_to_level(np.sqrt(self._check(param)))
-
 
 KERNELS: dict[str, Kernel] = {"gaussian": SGKernel(), "ggx": GGXKernel()}
 _CHAIN_OF = {"gaussian": GaussianChain, "ggx": GGXChain}
