@@ -3,6 +3,7 @@ analytic gradients against finite differences, determinism, model re-sampling, r
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 import numpy as np
@@ -11,6 +12,7 @@ import pytest
 from approxlab.errors import ApproxlabError
 from approxlab.fitting.mixture import MixtureLikelihood, VMFMixture, mean_resultant_kappa
 from approxlab.fitting.objectives import LobeObjective, ModelSampler, PointSet, ResidualObjective
+from approxlab.models import CombinedMultiLobe, SphericalGaussian
 from approxlab.references.sampling import UniformSphere
 from tests._fitting_models import DECAY_TRUTH, DECAY_X, SGSum, _one_blas_thread, decay, decay_jac
 
@@ -203,3 +205,113 @@ def test_vmf_kappa_solves_the_mean_resultant_equation():
     kappa = np.array([0.05, 1.0, 7.0, 300.0])
     rbar = 1.0 / np.tanh(kappa) - 1.0 / kappa
     np.testing.assert_allclose(mean_resultant_kappa(rbar), kappa, rtol=1e-9)
+
+
+# --- y-mirrored point sets and mirror folding -------------------------------------------------
+
+#: An in-plane reference (axes in xz: even in y) with its own symmetric sampler.
+SYM_MODEL = CombinedMultiLobe(3, amplitude="free")
+SYM_PARAMS = np.array([0.4, 0.3, 12.0, 2.0, 1.2])  # base, spread, sharpness, peak, width
+
+
+def sym_reference(dirs):
+    return SYM_MODEL.eval(SYM_PARAMS, dirs)
+
+
+@functools.cache
+def mirrored_points(n: int = 8192, uniform: int = 1024, seed: int = 0) -> PointSet:
+    strategies = [(ModelSampler(SYM_MODEL, SYM_PARAMS), n - uniform), (UniformSphere(), uniform)]
+    return PointSet.importance(sym_reference, strategies, seed=seed, mirror=True)
+
+
+def test_mirrored_point_set_is_exactly_symmetric_and_unbiased():
+    p = mirrored_points()
+    h = p.size // 2
+    assert p.mirrored and p.size == 8192
+    np.testing.assert_array_equal(p.dirs[h:], p.dirs[:h] * [1.0, -1.0, 1.0])
+    np.testing.assert_array_equal(p.f[h:], p.f[:h])
+    np.testing.assert_array_equal(p.weights[h:], p.weights[:h])
+    # The copied f and w are what evaluating at the mirror images gives (the reference and both
+    # pdfs are even in y), to rounding: 1e-13 relative.
+    np.testing.assert_allclose(sym_reference(p.dirs[h:]), p.f[h:], rtol=1e-13, atol=0)
+    by_hand = 1.0 / (7168 * SYM_MODEL.pdf(SYM_PARAMS, p.dirs[h:]) + 1024 / (4 * np.pi))
+    np.testing.assert_allclose(p.weights[h:], by_hand, rtol=1e-13)
+    # Antithetic but still unbiased: the closed-form integrals within the same 2e-3 band as the
+    # plain set (QMC error ~1e-4 at 8192 points; a wrong count in the weights is off by 2x).
+    assert p.f1 == pytest.approx(SYM_MODEL.integral(SYM_PARAMS), rel=2e-3)
+    assert p.f2 == pytest.approx(SYM_MODEL.integral_squared(SYM_PARAMS), rel=2e-3)
+    # The folded half integrates the same: sum 2 w f over the half is sum w f over the set.
+    dirs, f, w = p.folded()
+    assert dirs.shape == (h, 3)
+    assert float(w @ f) == pytest.approx(p.f1, rel=1e-13)
+
+
+def test_mirrored_point_set_errors():
+    with pytest.raises(ApproxlabError, match=r"must be even with mirror=True.*got 1023"):
+        PointSet.importance(sym_reference, [(UniformSphere(), 1023)], mirror=True)
+    with pytest.raises(ApproxlabError, match="needs a mirrored point set"):
+        points().folded()
+
+
+SYMMETRIC_CASES = {
+    "sg-in-plane": (SphericalGaussian(in_plane=True), np.array([0.3, 9.0, 1.5])),
+    "combined-free": (SYM_MODEL, np.array([0.2, 0.25, 8.0, 1.0, 1.5])),
+    "combined-equal-energy": (
+        CombinedMultiLobe(4).with_albedo(0.8),
+        np.array([0.5, 0.2, 15.0, 1.7]),
+    ),
+}
+
+
+@pytest.mark.parametrize("key", sorted(SYMMETRIC_CASES))
+@pytest.mark.parametrize("closed_form", [True, False])
+def test_folded_objective_equals_the_full_mirrored_set(key, closed_form):
+    model, x = SYMMETRIC_CASES[key]
+    p = mirrored_points()
+    full_set = dataclasses.replace(p, mirrored=False)  # the same directions, not folded
+    norm = "relative-l2"
+    folded = LobeObjective(model, p, norm=norm, closed_form=closed_form)
+    full = LobeObjective(model, full_set, norm=norm, closed_form=closed_form)
+    assert folded.folded and not full.folded
+    assert folded.quadrature_points[0].shape[0] == p.size // 2
+    # The same sums in another order: equal to ~1e-15 relative; 1e-12 leaves room for the
+    # cancellation in f2 - 2 cross + gram (value ~0.1-1 of f2) and still fails if a pair is lost.
+    v1, g1 = folded.value_and_grad(x)
+    v2, g2 = full.value_and_grad(x)
+    assert v1 == pytest.approx(v2, rel=1e-12)
+    np.testing.assert_allclose(g1, g2, rtol=1e-11, atol=1e-12 * np.abs(g2).max())
+    assert folded.value(x) == pytest.approx(full.value(x), rel=1e-12)
+    assert folded.relative_l2(x) == pytest.approx(full.relative_l2(x), rel=1e-12)
+    if not closed_form:  # the residual form: the same sum of squares and normal matrix
+        r1, j1 = folded.residuals_and_jacobian(x)
+        r2, j2 = full.residuals_and_jacobian(x)
+        assert r1.size == p.size // 2
+        assert float(r1 @ r1) == pytest.approx(float(r2 @ r2), rel=1e-12)
+        np.testing.assert_allclose(j1.T @ j1, j2.T @ j2, rtol=1e-10, atol=1e-14)
+
+
+def test_a_model_that_is_not_plane_symmetric_uses_the_full_set():
+    p = mirrored_points()
+    model = SphericalGaussian()  # with an elevation: off the plane for elevation != 0
+    assert not model.plane_symmetric
+    obj = LobeObjective(model, p, norm="relative-l2")
+    assert not obj.folded and obj.quadrature_points[0] is p.dirs
+    # Its MC objective on the full mirrored set is even in the elevation (the terms of a mirror
+    # pair cancel), so d/d elevation = 0 at elevation 0 to rounding; on the folded half it is
+    # not (measured -2.0e-4 against |grad| 0.3): folding this model would bias its fit.
+    x = np.array([0.4, 0.0, 12.0, 1.5])
+    mc = LobeObjective(model, p, norm="relative-l2", closed_form=False)
+    assert not mc.folded
+    _, grad = mc.value_and_grad(x)
+    assert abs(grad[1]) < 1e-14 * np.abs(grad).max()
+    half = PointSet(*p.folded(), p.reference, p.strategies, p.seed)
+    _, grad_half = LobeObjective(model, half, norm="relative-l2", closed_form=False).value_and_grad(
+        x
+    )
+    assert abs(grad_half[1]) > 1e-4 * np.abs(grad).max()
+    # The closed form on the full set agrees with its MC sum (the same integral, MC error ~1%).
+    assert obj.value(x) == pytest.approx(mc.value(x), rel=2e-2)
+    # SGSum (the test model) declares nothing: no folding either; re-sampling never folds.
+    assert not LobeObjective(MODEL, p).folded
+    resampled = LobeObjective(SYM_MODEL, p, closed_form=False, resample_model=64)
+    assert not resampled.folded

@@ -8,6 +8,7 @@ import pickle
 
 import numpy as np
 import pytest
+from scipy.optimize import minimize as scipy_minimize
 
 from approxlab.domain import Axis, Domain
 from approxlab.errors import ApproxlabError
@@ -16,8 +17,9 @@ from approxlab.fitting.objectives import LobeObjective, PointSet
 from approxlab.fitting.optimizers import method_info, method_names, minimize
 from approxlab.fitting.parameters import Parameters
 from approxlab.fitting.problem import CurveFitProblem, GGXLobe, LobeFitProblem
+from approxlab.fitting.result import STATUS_CONVERGED, STATUS_FAILED
 from approxlab.fitting.starts import StartPlan
-from approxlab.fitting.sweep import sweep
+from approxlab.fitting.sweep import cell_seed, sweep
 from approxlab.models.sg import SphericalGaussian
 from approxlab.provenance import canonical_json
 from approxlab.references.sampling import UniformSphere
@@ -138,9 +140,27 @@ def test_lobe_problem_in_a_real_sweep():
         problem, domain, seed=3, executor=LocalExecutor(workers=1), continuation="cos_theta"
     )
     assert set(SphericalGaussian().param_names) <= set(table.data_vars)
-    assert np.all(np.isfinite(table["error"].values)) and np.all(table["success"].values)
+    assert np.all(np.isfinite(table["error"].values))
     # Rougher lobes are wider and less Gaussian-like near grazing; every error stays < 0.5.
     assert float(table["error"].max()) < 0.5
+    # Every cell is at its minimum: converged, or (L-BFGS-B at ftol 1e-13) a line search that
+    # failed at the rounding floor, where a tight Nelder-Mead polish from the table's x lowers
+    # the objective by < 1e-10 relative (measured 6e-15 on the one such cell of this sweep).
+    assert set(np.unique(table["status"].values)) <= {STATUS_CONVERGED, STATUS_FAILED}
+    names = SphericalGaussian().param_names
+    for index, coords in domain.cells():
+        cell = table.isel(roughness=index[0], cos_theta=index[1])
+        x = np.array([float(cell[n]) for n in names])
+        objective = problem.objective(
+            coords, cell_seed(3, int(np.ravel_multi_index(index, (2, 2))))
+        )
+        tight = {"xatol": 1e-12, "fatol": 1e-18, "maxiter": 4000}
+        polish = scipy_minimize(objective.value, x, method="Nelder-Mead", options=tight)
+        assert float(cell["fun"]) == pytest.approx(objective.value(x), rel=1e-12)
+        assert objective.value(x) - polish.fun <= 1e-10 * objective.value(x)
+    # The point set is y-mirrored (the default), so the best axis is exactly in-plane: the
+    # objective is even in the elevation and its minimizer sits at 0 up to rounding.
+    assert float(np.max(np.abs(table["elevation"].values))) < 1e-12
 
 
 def decay_cell_data(coords, seed):
@@ -191,3 +211,47 @@ def test_every_method_reaches_the_same_fit_of_a_real_ggx_lobe(method):
     obj, params = real_lobe_objective(method_info(method).least_squares)
     r = minimize(obj, params, method, seed=0, max_nfev=3000)
     assert obj.relative_l2(r.x) == pytest.approx(reference_fit_error(), rel=1e-3)
+
+
+class _UnclaimedInPlaneSG(SphericalGaussian):
+    """The in-plane SG without its plane_symmetric claim: fitted on the full mirrored set."""
+
+    @property
+    def plane_symmetric(self) -> bool:
+        return False
+
+
+def test_mirrored_point_set_and_the_folded_fit_match_the_full_one():
+    problem = LobeFitProblem(SphericalGaussian(in_plane=True), samples=2048, norm="relative-l2")
+    points = problem.point_set(CELL, 5)
+    h = points.size // 2
+    assert points.mirrored and points.size == 2048 and problem.uniform_count == 204
+    # The copies' f and w are the lobe's and the pdfs' own values at the mirror images (the
+    # view is in the xz plane): to 1e-13 relative (a few ulp through D, G2 and the VNDF pdf).
+    lobe = GGXLobe(CELL["roughness"], CELL["cos_theta"])
+    np.testing.assert_array_equal(points.dirs[h:], points.dirs[:h] * [1.0, -1.0, 1.0])
+    np.testing.assert_allclose(lobe(points.dirs[h:]), points.f[h:], rtol=1e-13, atol=0)
+    by_hand = 1.0 / (1844 * lobe.pdf(points.dirs[h:]) + 204 / (4 * np.pi))
+    np.testing.assert_allclose(points.weights[h:], by_hand, rtol=1e-13)
+    assert problem.objective(CELL, 5).folded
+    full = LobeFitProblem(_UnclaimedInPlaneSG(in_plane=True), samples=2048, norm="relative-l2")
+    assert not full.objective(CELL, 5).folded
+    a, b = problem.fit_cell(CELL, None, 5), full.fit_cell(CELL, None, 5)
+    # The same objective up to summation order (~1e-15): both L-BFGS-B runs end at the same
+    # minimum, to the optimizer's tolerance (ftol 1e-13 on a value ~0.05: x to ~1e-6).
+    assert a.fun == pytest.approx(b.fun, rel=1e-9)
+    assert a.error == pytest.approx(b.error, rel=1e-6)
+    np.testing.assert_allclose(a.x, b.x, rtol=1e-5)
+
+
+def test_mirror_option():
+    assert LobeFitProblem(SphericalGaussian(), samples=1000).uniform_count == 100
+    assert LobeFitProblem(SphericalGaussian(), samples=32768).uniform_count == 3276  # even
+    plain = LobeFitProblem(SphericalGaussian(), samples=1001, mirror=False)
+    assert plain.uniform_count == 100 and not plain.point_set(CELL, 0).mirrored
+    assert plain.config["mirror"] is False
+    assert LobeFitProblem(SphericalGaussian()).config["mirror"] is True
+    with pytest.raises(ApproxlabError, match="'samples' parameter of LobeFitProblem must be even"):
+        LobeFitProblem(SphericalGaussian(), samples=1001)
+    with pytest.raises(ApproxlabError, match="'mirror' parameter of LobeFitProblem must be True"):
+        LobeFitProblem(SphericalGaussian(), mirror="yes")

@@ -172,3 +172,29 @@ def test_guess_centres_the_row_on_the_mirror_direction():
     assert x[0] == pytest.approx(np.arccos(0.3))
     assert model.spread_ratio(x) == pytest.approx(0.5)
     assert model.integral(x) == pytest.approx(0.75, rel=1e-12)
+
+
+@pytest.mark.parametrize("lobes", [1, 2, 4])
+@pytest.mark.parametrize("amplitude", ["equal-energy", "free"])
+@pytest.mark.parametrize("artifact_free", [False, True])
+def test_plane_symmetric_claim_holds_for_random_parameters(lobes, amplitude, artifact_free):
+    """Every axis is (-sin beta, 0, cos beta), so g(x, y, z) = g(x, -y, z) for any parameters
+    (what lets objectives fold a y-mirrored point set): the same arithmetic, bit for bit."""
+    model = CombinedMultiLobe(lobes, amplitude=amplitude, artifact_free=artifact_free)
+    if amplitude == "equal-energy":
+        model = model.with_albedo(0.7)
+    assert model.plane_symmetric
+    rng = np.random.default_rng(lobes)
+    u = rng.random((400, 2))
+    z = 2.0 * u[:, 0] - 1.0
+    r, phi = np.sqrt(1.0 - z * z), 2.0 * np.pi * u[:, 1]
+    dirs = np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
+    mirror = dirs * [1.0, -1.0, 1.0]
+    context = {"view": view_direction(0.3), "alpha": 0.3}
+    if amplitude == "free":
+        context["albedo"] = 0.7
+    lo, hi = np.array(model.default_bounds(**context)).T
+    for _ in range(10):
+        x = lo + rng.random(lo.size) * (np.minimum(hi, lo + 60.0) - lo)
+        np.testing.assert_array_equal(model.eval(x, dirs), model.eval(x, mirror))
+        np.testing.assert_array_equal(model.eval_grad(x, dirs)[1], model.eval_grad(x, mirror)[1])

@@ -174,3 +174,31 @@ def test_independent_lobes_are_interchangeable():
     np.testing.assert_allclose(m.eval(perm, dirs), m.eval(x, dirs), rtol=1e-14)
     assert m.integral_squared(perm) == pytest.approx(m.integral_squared(x), rel=1e-14)
     assert m.param_names[4:8] == ("angle_1", "elevation_1", "sharpness_1", "amplitude_1")
+
+
+def _random_in_bounds(model, rng, **context):
+    lo, hi = np.array(model.default_bounds(**context)).T
+    return lo + rng.random(lo.size) * (np.minimum(hi, lo + 50.0) - lo)
+
+
+def test_plane_symmetric_claims_hold_and_only_for_in_plane_lobes():
+    """``plane_symmetric`` lets objectives fold a y-mirrored point set: it must mean
+    g(x, y, z) = g(x, -y, z) for every parameter vector, so it is checked on random ones."""
+    rng = np.random.default_rng(4)
+    dirs = uniform_sphere(rng.random((512, 2)))
+    mirror = dirs * [1.0, -1.0, 1.0]
+    context = {"view": view_direction(0.4), "alpha": 0.2, "albedo": 0.9}
+    sg = SphericalGaussian(in_plane=True)
+    assert sg.plane_symmetric
+    for _ in range(20):
+        x = _random_in_bounds(sg, rng, **context)
+        # the axis has y = 0 exactly, so the two evaluations are the same arithmetic
+        np.testing.assert_array_equal(sg.eval(x, dirs), sg.eval(x, mirror))
+        np.testing.assert_array_equal(sg.eval_grad(x, dirs)[1], sg.eval_grad(x, mirror)[1])
+    # With an elevation the axis leaves the plane: the claim would be false.
+    tilted = SphericalGaussian()
+    assert not tilted.plane_symmetric
+    x = np.array([0.3, 0.2, 10.0, 1.0])
+    assert np.max(np.abs(tilted.eval(x, dirs) - tilted.eval(x, mirror))) > 0.1
+    # Independent lobes have elevations too: the mixture base class's False stands.
+    assert not IndependentMultiLobe(2).plane_symmetric

@@ -68,12 +68,21 @@ def _balance_weights(dirs: np.ndarray, strategies: Sequence[tuple[Sampler, int]]
     return np.divide(1.0, denom, out=np.zeros_like(denom), where=denom > 0)
 
 
+#: y -> -y: the mirror in the plane of incidence (xz) of the shading frame.
+MIRROR_Y = np.array([1.0, -1.0, 1.0])
+
+
 @dataclass(frozen=True, eq=False)
 class PointSet:
     """A fixed quadrature on the sphere: directions, reference values f and weights w.
 
     ``f2`` = sum w f^2 estimates int f^2 and ``f1`` = sum w f estimates int f. The reference and
     the strategies are kept so that model re-sampling (see :class:`LobeObjective`) can extend it.
+
+    ``mirrored``: the set is exactly symmetric under y -> -y, laid out as a first half and its
+    mirror images ``dirs[h + i] = dirs[i] * (1, -1, 1)`` with the same f and w (h = size / 2).
+    :meth:`folded` is then the first half with doubled weights: for any g with g(l) = g(mirror l)
+    it gives sum_i w_i h(f_i, g(l_i)) over the full set exactly (up to summation order).
     """
 
     dirs: np.ndarray
@@ -82,6 +91,7 @@ class PointSet:
     reference: Callable[[np.ndarray], np.ndarray]
     strategies: tuple[tuple[Sampler, int], ...]
     seed: int
+    mirrored: bool = False
 
     @classmethod
     def importance(
@@ -90,17 +100,33 @@ class PointSet:
         strategies: Sequence[tuple[Sampler, int]],
         *,
         seed: int = 0,
+        mirror: bool = False,
     ) -> PointSet:
         """Draw ``n_j`` scrambled-Sobol points from each strategy and weight them by the balance
-        heuristic. ``reference(dirs) -> f`` is evaluated here, once."""
+        heuristic. ``reference(dirs) -> f`` is evaluated here, once.
+
+        ``mirror=True`` (the caller's promise: the reference and every strategy's pdf are
+        invariant under y -> -y, e.g. a lobe whose view lies in the xz plane) draws n_j / 2 points
+        per strategy and adds their mirror images, an antithetic set of the same size. Each
+        mirrored point is distributed like its strategy (the pdf is symmetric), so the balance
+        weights 1 / sum_j n_j p_j(l) with the full counts n_j keep the estimator unbiased; f and
+        w of a mirror image are those of its original (equal by the symmetry), so the reference
+        and the pdfs run on half the points and the set is symmetric bit for bit.
+        """
         if not strategies:
             raise ApproxlabError("The 'strategies' parameter of PointSet must not be empty.")
         for _, count in strategies:
             check_positive_int("count", count, owner="PointSet strategy")
+            if mirror and count % 2:
+                raise ApproxlabError(
+                    f"The 'count' of a PointSet strategy must be even with mirror=True "
+                    f"(half the points and their mirror images); got {count}."
+                )
+        drawn = [count // 2 if mirror else count for _, count in strategies]
         parts = [
-            np.asarray(sampler.sample(sobol_points(count, 2, seed=s)), dtype=np.float64)
-            for (sampler, count), s in zip(
-                strategies, _stream_seeds(seed, len(strategies)), strict=True
+            np.asarray(sampler.sample(sobol_points(n, 2, seed=s)), dtype=np.float64)
+            for (sampler, _), n, s in zip(
+                strategies, drawn, _stream_seeds(seed, len(strategies)), strict=True
             )
         ]
         dirs = np.concatenate(parts, axis=0)
@@ -108,7 +134,10 @@ class PointSet:
         if not np.all(np.isfinite(f)):
             raise ApproxlabError("The reference returned non-finite values on the point set.")
         weights = _balance_weights(dirs, strategies)
-        return cls(dirs, f, weights, reference, tuple(strategies), seed)
+        if mirror:
+            dirs = np.concatenate([dirs, dirs * MIRROR_Y], axis=0)
+            f, weights = np.concatenate([f, f]), np.concatenate([weights, weights])
+        return cls(dirs, f, weights, reference, tuple(strategies), seed, mirrored=bool(mirror))
 
     @property
     def size(self) -> int:
@@ -121,6 +150,14 @@ class PointSet:
     @property
     def f2(self) -> float:
         return float(self.weights @ (self.f * self.f))
+
+    def folded(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(dirs, f, weights) of the first half with doubled weights (``mirrored`` sets only):
+        the quadrature for integrands that are invariant under y -> -y, at half the cost."""
+        if not self.mirrored:
+            raise ApproxlabError("PointSet.folded needs a mirrored point set (mirror=True).")
+        h = self.size // 2
+        return self.dirs[:h], self.f[:h], 2.0 * self.weights[:h]
 
 
 class Objective:
@@ -175,6 +212,13 @@ class LobeObjective(Objective):
 
     ``linear=True`` declares the model linear in the free parameters (e.g. only amplitudes vary),
     for the 'linear' method, which checks it.
+
+    Mirror folding: on a ``mirrored`` point set, a model that declares ``plane_symmetric``
+    (g(l) = g(mirror l) for every x: all lobe axes in the xz plane) is evaluated on the first half
+    with doubled weights (``PointSet.folded``): every sum over mirror pairs w (h(f, g(l)) +
+    h(f, g(mirror l))) is 2 w h(f, g(l)), so value, gradient, residual sums and the reported error
+    are those of the full set (up to summation order) at half the model evaluations. Other
+    models, and model re-sampling (whose samples are not mirrored), use the full set.
     """
 
     def __init__(
@@ -204,6 +248,14 @@ class LobeObjective(Objective):
             )
         self.closed_form = bool(closed_form)
         self.resample_model = int(resample_model)
+        self.folded = (
+            points.mirrored
+            and bool(getattr(model, "plane_symmetric", False))
+            and not self.resample_model
+        )
+        self._dirs, self._f, self._w = (
+            points.folded() if self.folded else (points.dirs, points.f, points.weights)
+        )
         if self.resample_model:
             check_positive_int("resample_model", resample_model, owner="LobeObjective")
             self._u = sobol_points(self.resample_model, 2, seed=_stream_seeds(points.seed, 2)[1])
@@ -221,7 +273,7 @@ class LobeObjective(Objective):
         self._prepared = None
         self._f2 = f2
         if self.closed_form and hasattr(model, "prepare_weighted"):
-            self._prepared = model.prepare_weighted(points.dirs, points.weights * points.f)
+            self._prepared = model.prepare_weighted(self._dirs, self._w * self._f)
         self.has_gradient = self.has_gradient or (
             self._prepared is not None
             and hasattr(model, "weighted_sum_grad")
@@ -234,14 +286,20 @@ class LobeObjective(Objective):
         """int f g = sum_i w_i f_i g(l_i) on the fixed point set (closed-form path)."""
         if self._prepared is not None:
             return float(self.model.weighted_sum(x, self._prepared))
-        p = self.points
-        return float((p.weights * p.f) @ np.asarray(self.model.eval(x, p.dirs), dtype=np.float64))
+        g = np.asarray(self.model.eval(x, self._dirs), dtype=np.float64)
+        return float((self._w * self._f) @ g)
+
+    @property
+    def quadrature_points(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(dirs, f, w) of the fixed quadrature the model is evaluated on: the point set, or its
+        folded half for a plane-symmetric model on a mirrored set (see the class doc)."""
+        return self._dirs, self._f, self._w
 
     def _quadrature(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(dirs, f, w) used at x: the fixed set, extended by model samples when re-sampling."""
         p = self.points
         if not self.resample_model:
-            return p.dirs, p.f, p.weights
+            return self._dirs, self._f, self._w
         new = np.asarray(self.model.sample(x, self._u), dtype=np.float64)
         dirs = np.concatenate([p.dirs, new], axis=0)
         f = np.concatenate([p.f, np.asarray(p.reference(new), dtype=np.float64)])
@@ -266,7 +324,7 @@ class LobeObjective(Objective):
         if not self.has_gradient:
             return super().value_and_grad(x)
         x = np.asarray(x, dtype=np.float64)
-        p = self.points
+        dirs, f, w = self._dirs, self._f, self._w
         if self._fused:
             cross, gram, dcross, dgram = self.model.cross_and_gram_grad(x, self._prepared)
             value = self._f2 - 2.0 * cross + gram
@@ -276,19 +334,17 @@ class LobeObjective(Objective):
             value = self._f2 - 2.0 * cross + float(self.model.integral_squared(x))
             grad = -2.0 * np.asarray(dcross) + self.model.integral_squared_grad(x)
             return self.scale * value, self.scale * np.asarray(grad, dtype=np.float64)
-        g, jac = self.model.eval_grad(x, p.dirs)
+        g, jac = self.model.eval_grad(x, dirs)
         if self.closed_form:
-            value = (
-                p.f2 - 2.0 * float(p.weights @ (p.f * g)) + float(self.model.integral_squared(x))
-            )
-            grad = -2.0 * (p.weights * p.f) @ jac + self.model.integral_squared_grad(x)
+            value = self._f2 - 2.0 * float(w @ (f * g)) + float(self.model.integral_squared(x))
+            grad = -2.0 * (w * f) @ jac + self.model.integral_squared_grad(x)
             return self.scale * value, self.scale * np.asarray(grad, dtype=np.float64)
-        d = g - p.f
+        d = g - f
         a = np.abs(d)
         # d/dx |d|^p = p |d|^(p-1) sign(d) dg/dx
-        value = float(p.weights @ (a if self.power == 1 else a**self.power))
+        value = float(w @ (a if self.power == 1 else a**self.power))
         slope = self.power * np.sign(d) * (a ** (self.power - 1) if self.power > 1 else 1.0)
-        return self.scale * value, self.scale * ((p.weights * slope) @ jac)
+        return self.scale * value, self.scale * ((w * slope) @ jac)
 
     def residuals(self, x: np.ndarray) -> np.ndarray:
         if not self.has_residuals:
@@ -301,10 +357,9 @@ class LobeObjective(Objective):
     def residuals_and_jacobian(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if not self.has_residual_jacobian:
             return super().residuals_and_jacobian(x)
-        p = self.points
-        g, jac = self.model.eval_grad(np.asarray(x, dtype=np.float64), p.dirs)
-        s = np.sqrt(self.scale * p.weights)
-        return s * (g - p.f), s[:, None] * jac
+        g, jac = self.model.eval_grad(np.asarray(x, dtype=np.float64), self._dirs)
+        s = np.sqrt(self.scale * self._w)
+        return s * (g - self._f), s[:, None] * jac
 
     def relative_l2(self, x: np.ndarray) -> float:
         """sqrt(int (f-g)^2 / int f^2) at x: the error reported per cell.

@@ -77,6 +77,13 @@ class LobeFitProblem:
     model at the cell's guess (see fitting.scaling; its one model Jacobian counts in nfev); the
     table still holds x. It needs the model's ``eval_grad``; without one, or with "none", the
     optimizer sees x itself.
+
+    ``mirror=True`` (default) draws the point set as N / 2 directions per strategy plus their
+    mirror images y -> -y (``PointSet.importance(mirror=True)``): the view lies in the xz plane,
+    so the lobe, the VNDF pdf and the uniform pdf are all even in y and the set is an exactly
+    symmetric antithetic one of the same size (the uniform count is rounded to an even number;
+    ``samples`` must be even). Plane-symmetric models (``model.plane_symmetric``) are then fitted
+    on the folded half (see ``LobeObjective``): the same objective at half the model evaluations.
     """
 
     def __init__(
@@ -96,6 +103,7 @@ class LobeFitProblem:
         albedo_constraint: bool = False,
         solve_for: str | None = None,
         scaling: str = "jacobian",
+        mirror: bool = True,
     ) -> None:
         self.model = model
         self.param_names = tuple(model.param_names)
@@ -115,6 +123,16 @@ class LobeFitProblem:
         self.albedo_constraint = bool(albedo_constraint)
         self.solve_for = solve_for
         self.scaling = check_choice("scaling", scaling, SCALINGS, owner="LobeFitProblem")
+        if not isinstance(mirror, bool):
+            raise ApproxlabError(
+                f"The 'mirror' parameter of LobeFitProblem must be True or False; got {mirror!r}."
+            )
+        if mirror and self.samples % 2:
+            raise ApproxlabError(
+                f"The 'samples' parameter of LobeFitProblem must be even with mirror=True "
+                f"(half the directions and their mirror images); got {self.samples}."
+            )
+        self.mirror = mirror
 
     @property
     def config(self) -> dict[str, Any]:
@@ -137,6 +155,7 @@ class LobeFitProblem:
             "albedo_constraint": self.albedo_constraint,
             "solve_for": self.solve_for,
             "scaling": self.scaling,
+            "mirror": self.mirror,
         }
 
     def _cell(self, coords: Mapping[str, float]) -> tuple[float, float]:
@@ -149,14 +168,22 @@ class LobeFitProblem:
         return float(coords["roughness"]), float(coords["cos_theta"])
 
     def point_set(self, coords: Mapping[str, float], seed: int) -> PointSet:
-        """The cell's fixed point set (VNDF + defensive uniform sphere, balance heuristic)."""
+        """The cell's fixed point set (VNDF + defensive uniform sphere, balance heuristic),
+        y-mirrored unless ``mirror`` is False."""
         roughness, mu = self._cell(coords)
         lobe = GGXLobe(roughness, mu, g2=self.g2)
-        n_uniform = round(self.samples * self.defensive)
-        strategies = [(lobe, self.samples - n_uniform)]
-        if n_uniform:
-            strategies.append((UniformSphere(), n_uniform))
-        return PointSet.importance(lobe, strategies, seed=seed)
+        strategies = [(lobe, self.samples - self.uniform_count)]
+        if self.uniform_count:
+            strategies.append((UniformSphere(), self.uniform_count))
+        return PointSet.importance(lobe, strategies, seed=seed, mirror=self.mirror)
+
+    @property
+    def uniform_count(self) -> int:
+        """The defensive uniform directions per cell: samples x defensive, rounded to an even
+        count when mirroring (both strategies are then split into halves)."""
+        if self.mirror:
+            return 2 * round(self.samples * self.defensive / 2)
+        return round(self.samples * self.defensive)
 
     def cell_model(self, albedo: float) -> Any:
         """The model for one cell: equal-energy models carry their cell's albedo (the point
@@ -196,7 +223,11 @@ class LobeFitProblem:
         scale, spent = np.ones(guess.size), 0
         if self.scaling == "jacobian" and hasattr(model, "eval_grad"):
             points = objective.points
-            scale = jacobian_scale(model, guess, points.dirs, points.weights, bounds)
+            # the folded half where the objective folds (LobeObjective), else the point set
+            dirs, _, weights = getattr(
+                objective, "quadrature_points", (points.dirs, points.f, points.weights)
+            )
+            scale = jacobian_scale(model, guess, dirs, weights, bounds)
             spent = 1  # the model Jacobian at the guess
         lower, upper = (np.array(b, dtype=np.float64) for b in zip(*bounds, strict=True))
         scaled = ScaledObjective(objective, scale, lower, upper)

@@ -56,6 +56,8 @@ class CombinedMultiLobe(SGMixture):
     """K in [1, 8] SG lobes along the plane of incidence, from smooth parameters (module doc)."""
 
     name = "CombinedMultiLobe"
+    #: Every axis is (-sin beta_k, 0, cos beta_k): the model is even in y for all parameters.
+    plane_symmetric = True
 
     def __init__(
         self,

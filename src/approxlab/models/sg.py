@@ -281,6 +281,11 @@ class SGMixture:
 
     param_names: tuple[str, ...]
     name = "SGMixture"
+    #: True when g(x, y, z) = g(x, -y, z) for every parameter vector, i.e. every lobe axis lies
+    #: in the plane of incidence (xz) whatever the parameters: objectives may then evaluate a
+    #: y-mirrored point set on one half (``PointSet.folded``). A subclass claims it only where
+    #: its axes are built with y = 0 (tested per model); the default is the safe False.
+    plane_symmetric = False
 
     def lobes(self, params: np.ndarray) -> Lobes:  # pragma: no cover - abstract
         raise NotImplementedError
@@ -443,6 +448,11 @@ class SphericalGaussian(SGMixture):
     @property
     def config(self) -> dict[str, object]:
         return {"in_plane": True} if self.in_plane else {}
+
+    @property
+    def plane_symmetric(self) -> bool:
+        """In-plane lobes only: the axis (-sin a, 0, cos a) has y = 0 (an elevation tilts it)."""
+        return self.in_plane
 
     def _full(self, params: np.ndarray) -> np.ndarray:
         p = np.asarray(params, dtype=np.float64)
