@@ -187,3 +187,122 @@ def test_settings_and_domain_validation():
         C.LTCSettings.from_dict({"sample": 32})
     with pytest.raises(ApproxlabError, match="axes"):
         C.fit_table(domain=C.Domain([C.Axis("roughness", 4)]))
+
+
+def l3_sum(m: float, d: np.ndarray, f: np.ndarray, w: np.ndarray) -> float:
+    return float(np.sum(w * np.abs(f - m * d) ** 3))
+
+
+@pytest.mark.parametrize(("a", "t"), [(40, 30), (20, 50), (5, 62), (63, 0)])
+def test_l3_magnitude_is_the_brute_force_minimum_on_the_same_samples(published, a, t):
+    # The fitted shape (the published cell), the published estimator's sample sets drawn at it;
+    # the L3-optimal magnitude of that shape against a dense scan plus scipy's bounded scalar
+    # minimizer of the same sum, written here in numpy.
+    from scipy.optimize import minimize_scalar
+
+    _coords, v, alpha, (mag, _fres, avg) = cell_terms(a, t)
+    u = C.uniforms(32)
+    base = C.cosine_directions(u)
+    bd, bf, bp = K.brdf_samples(v[0], v[2], alpha, u)
+    zx, zz = (0.0, 1.0) if t == 0 else (avg[0], avg[2])
+    m = K.ltc_matrix(*params_from_matrix(published["M"].values[a, t], [zx, 0, zz]), zx, zz)
+    fd, ff, fw = K.fixed_point_set(m, mag, base, bd, bf, bp, v[0], v[2], alpha)
+    d = LTC([zx, 0.0, zz]).eval(params_from_matrix(m, [zx, 0, zz]), fd)  # library density
+    got = K.l3_magnitude_of(m, base, bd, bf, bp, v[0], v[2], alpha, mag)
+    grid = np.linspace(0.5 * mag, 1.5 * mag, 2001)
+    scan = grid[np.argmin([l3_sum(g, d, ff, fw) for g in grid])]
+    assert abs(got - scan) <= grid[1] - grid[0]  # the optimum is inside the scanned range
+    best = minimize_scalar(
+        l3_sum, bounds=(0.5 * mag, 1.5 * mag), args=(d, ff, fw), method="bounded",
+        options={"xatol": 1e-10},
+    )  # fmt: skip
+    # h is smooth and strictly convex near its minimum: both land on one point, to the scalar
+    # minimizer's tolerance (relative 1e-7 leaves room for its golden-section stopping rule).
+    assert got == pytest.approx(best.x, rel=1e-7)
+    assert l3_sum(got, d, ff, fw) <= l3_sum(best.x, d, ff, fw) * (1 + 1e-12)
+    # On that set the sum is the published estimator itself (error_resampled at m).
+    fast = K.error_resampled(m, got, base, bd, bf, bp, v[0], v[2], alpha, 3)
+    assert fast == pytest.approx(l3_sum(got, d, ff, fw), rel=1e-9)
+    assert fast <= K.error_resampled(m, mag, base, bd, bf, bp, v[0], v[2], alpha, 3)
+
+
+def test_l3_magnitude_closed_forms():
+    rng = np.random.default_rng(3)
+    d, w = rng.random(500), rng.random(500)
+    # f = c d exactly: h(c) = 0 is the minimum, from any start.
+    for m0 in (1e-3, 0.7, 50.0):
+        assert K.l3_magnitude(d, 0.7 * d, w, m0) == pytest.approx(0.7, rel=1e-12)
+    # One active point: h = w d^3 |f/d - m|^3, minimum at f / d.
+    one = np.zeros(500)
+    one[7] = 1.0
+    assert K.l3_magnitude(d, 2.0 * d, w * one, 1.0) == pytest.approx(2.0, rel=1e-12)
+    # f = 0 everywhere: m = 0. No point with d > 0 and w > 0: h is constant, m0 comes back.
+    assert K.l3_magnitude(d, np.zeros(500), w, 1.0) == 0.0
+    assert K.l3_magnitude(np.zeros(500), d, w, 0.3) == 0.3
+
+
+def test_l3_magnitude_setting_changes_only_the_magnitude():
+    coords = {"roughness": 0.5, "cos_theta": 0.6}
+    hint = np.array([0.3, 0.28, 0.05])
+    albedo = C.LTCCellProblem(C.PUBLISHED).fit_cell(coords, hint, 0)
+    l3 = C.LTCCellProblem(C.VARIANTS["published-l3"]).fit_cell(coords, hint, 0)
+    names = list(C.CELL_OUTPUTS)
+    mag, fres = names.index("magnitude"), names.index("fresnel")
+    np.testing.assert_array_equal(l3.x[:5], albedo.x[:5])  # shape and frame: the same fit
+    # The fitted shape's L3-optimal magnitude lowers the fit's own L3 estimate; the Fresnel
+    # average follows the magnitude (same factor), so int f F scales alike for every f0.
+    assert l3.fun < albedo.fun
+    assert l3.x[mag] != albedo.x[mag]
+    assert l3.x[fres] / l3.x[mag] == pytest.approx(albedo.x[fres] / albedo.x[mag], rel=1e-12)
+    assert l3.nfev == albedo.nfev + 1
+
+
+def test_variant_settings_round_trip_through_the_config():
+    from dataclasses import asdict
+
+    for name, settings in C.VARIANTS.items():
+        problem = C.LTCCellProblem(settings)
+        back = C.LTCSettings.from_dict(problem.config["settings"])
+        assert back == settings, name
+        assert asdict(back) == problem.config["settings"]
+    with pytest.raises(ApproxlabError, match="'magnitude' parameter of LTCSettings"):
+        C.LTCSettings(magnitude="energy")
+
+
+def hemisphere_integral(v: np.ndarray, alpha: float, nodes: int = 400) -> float:
+    # int f dl by Gauss-Legendre in (theta, phi) over theta in [0, pi/2], phi in [0, pi] (the
+    # lobe is symmetric in y), times 2: independent of every sampler.
+    x, w = np.polynomial.legendre.leggauss(nodes)
+    theta, wt = (x + 1) * np.pi / 4, w * np.pi / 4
+    phi, wp = (x + 1) * np.pi / 2, w * np.pi / 2
+    th, ph = np.meshgrid(theta, phi, indexing="ij")
+    lx, ly, lz = np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)
+    # The lobe written out here: D(h) G2(v, l) / (4 v.z), GGX D, height-correlated Smith G2.
+    hx, hy, hz = lx + v[0], ly + v[1], lz + v[2]
+    hn2 = hx * hx + hy * hy + hz * hz
+    a2 = alpha * alpha
+    d = a2 * hn2 * hn2 / (np.pi * (a2 * hz * hz + hx * hx + hy * hy) ** 2)  # h unnormalized
+
+    def lam(c):
+        return 0.5 * (np.sqrt(1.0 + a2 * (1.0 - c * c) / (c * c)) - 1.0)
+
+    f = d / (1.0 + lam(v[2]) + lam(lz)) / (4.0 * v[2])
+    return 2.0 * float(np.einsum("i,j,ij->", wt * np.sin(theta), wp, f))
+
+
+def test_albedo_table_matches_quadrature_and_the_mirror_limit():
+    domain = C.ltc_domain(4)
+    table = C.albedo_table(domain=domain)
+    for (i, t), coords in domain.cells():
+        v, alpha = C.cell_view(coords["roughness"], coords["cos_theta"])
+        if coords["roughness"] == 0.0:
+            # alpha = 1e-5, below the VNDF reference's floor: a mirror, int f = G2 / G1(v) at
+            # l = reflect(v, n) = (1 + Lambda) / (1 + 2 Lambda) (Lambda from the kernel's own
+            # Smith formula); its O(alpha^2) correction is ~1e-10.
+            lam = K._lambda(alpha, v[2])
+            assert table[i, t] == pytest.approx((1 + lam) / (1 + 2 * lam), rel=1e-12)
+            continue
+        # 2^14 Sobol VNDF samples vs a 400^2 Gauss-Legendre quadrature (400 and 1000 nodes
+        # agree to 5e-8 at these cells, theta_v = 1.57 included): the QMC estimate's error,
+        # measured at most 2.3e-5 here, is inside 1e-4.
+        assert table[i, t] == pytest.approx(hemisphere_integral(v, alpha), rel=1e-4), (i, t)

@@ -52,6 +52,7 @@ CELL_OUTPUTS = ("m11", "m22", "m13", "average_x", "average_z", "magnitude", "fre
 
 POINT_SETS = ("resampled", "fixed")
 SAMPLINGS = ("stratified", "sobol")
+MAGNITUDES = ("albedo", "l3")
 
 
 def ltc_domain(size: int = 64) -> Domain:
@@ -110,6 +111,9 @@ class LTCSettings:
     multistart: bool = False  # also start from the row's isotropic fit; keep the better
     polish_samples: int = 0  # > 0: polish on a fixed set of this many^2 samples per proposal
     polish_step: float = 0.02
+    # 'albedo' (published): the lobe's integral; 'l3': the L3-optimal magnitude of the fitted
+    # shape on the final stage's sample sets (lower L3 error, not energy-conserving: docs/ltc.md)
+    magnitude: str = "albedo"
 
     def __post_init__(self) -> None:
         owner = "LTCSettings"
@@ -123,6 +127,7 @@ class LTCSettings:
         check_range("xtol", self.xtol, 0.0, 1.0, owner=owner)
         check_positive_int("polish_samples", self.polish_samples, owner=owner, minimum=0)
         check_range("polish_step", self.polish_step, 0.0, 10.0, owner=owner, low_open=True)
+        check_choice("magnitude", self.magnitude, MAGNITUDES, owner=owner)
         if self.point_set == "resampled" and self.rounds != 1:
             raise ApproxlabError(
                 "The 'rounds' parameter of LTCSettings must be 1 with point_set='resampled' "
@@ -151,6 +156,10 @@ VARIANTS: dict[str, LTCSettings] = {
     "multistart": replace(PUBLISHED, multistart=True, best_point=True),
     "polish": replace(PUBLISHED, polish_samples=96),
     "approxlab": replace(PUBLISHED, multistart=True, best_point=True, polish_samples=96),
+    "published-l3": replace(PUBLISHED, magnitude="l3"),
+    "approxlab-l3": replace(
+        PUBLISHED, multistart=True, best_point=True, polish_samples=96, magnitude="l3"
+    ),
 }
 
 
@@ -200,6 +209,7 @@ class LTCCellProblem:
             v[0], v[2], alpha, self._u, self._base, np.asarray(start[:3], float), iso, iso,
             0 if s.point_set == "resampled" else 1, s.rounds, s.step, s.tol, s.max_iter,
             s.xtol, not s.best_point, self._u_polish, self._base_polish, s.polish_step,
+            s.magnitude == "l3",
         )  # fmt: skip
 
     def fit_cell(self, coords: dict[str, float], hint: np.ndarray | None, seed: int) -> CellResult:
@@ -447,6 +457,32 @@ def independent_errors(
         ref3[index] = r
     relative = np.cbrt(l3 / np.where(ref3 > 0, ref3, 1.0))
     return {"l3": l3, "relative": relative, "se_diff": se}
+
+
+def albedo_table(samples: int = 1 << 14, *, domain: Domain | None = None) -> np.ndarray:
+    """The reference lobe's integral int f (the white-furnace value, F = 1) at every cell: the
+    energy a table's magnitude is judged against.
+
+    Not the fit's own estimator: NDF sampling weighs l by G2 v.h / (v.z h.z), unbounded at
+    grazing views (at theta_v = 1.57 its 32^2 estimate is ~7% low at r = 1/3 and still 1.6% low
+    at 512^2), so this uses the library's VNDF reference (references.integrals.albedo, weights
+    G2 / G1(v) <= 1, ``samples`` Sobol points per cell). Below that reference's alpha floor
+    (only r = 0, alpha = 1e-5) the lobe is a mirror: int f -> G2 / G1(v) at l = reflect(v, n),
+    i.e. (1 + Lambda(v)) / (1 + 2 Lambda(v)), exact to O(alpha^2)."""
+    from ..references.ggx import ALPHA_MIN
+    from ..references.integrals import albedo
+
+    samples = check_positive_int("samples", samples, owner="albedo_table")
+    domain = ltc_domain() if domain is None else domain
+    mus, alphas = np.empty(domain.shape), np.empty(domain.shape)
+    for index, coords in domain.cells():
+        v, alphas[index] = cell_view(coords["roughness"], coords["cos_theta"])
+        mus[index] = v[2]
+    out = albedo(mus, np.maximum(alphas, ALPHA_MIN), samples=samples)
+    tan2 = (1.0 - mus * mus) / (mus * mus)
+    lam = 0.5 * (np.sqrt(1.0 + alphas * alphas * tan2) - 1.0)
+    mirror = (1.0 + lam) / (1.0 + 2.0 * lam)
+    return np.where(alphas < ALPHA_MIN, mirror, out)
 
 
 def no_worse(errors: Mapping[str, np.ndarray], k: int, *, sigmas: float = 2.0) -> np.ndarray:

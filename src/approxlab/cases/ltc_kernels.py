@@ -348,16 +348,96 @@ def fixed_point_set(m0, magnitude, base, bdirs, bf, bpdf, vx, vz, alpha):
 
 
 @njit(cache=True)
+def _l3_derivatives(d, f, w, m):
+    # (h'(m), h''(m)) of h(m) = sum w |f - m d|^3.
+    g1 = 0.0
+    g2 = 0.0
+    for i in range(f.shape[0]):
+        if w[i] > 0.0 and d[i] > 0.0:
+            r = f[i] - m * d[i]
+            a = abs(r)
+            g1 -= 3.0 * w[i] * d[i] * r * a
+            g2 += 6.0 * w[i] * d[i] * d[i] * a
+    return g1, g2
+
+
+@njit(cache=True)
+def l3_magnitude(d, f, w, m0):
+    """argmin over m >= 0 of h(m) = sum_i w_i |f_i - m d_i|^3: the magnitude that minimizes the
+    L3 error of a fixed shape D (``d`` its values, ``f`` the reference's, ``w`` the estimator's
+    weights, e.g. a :func:`fixed_point_set`); ``m0`` starts the search.
+
+    h is convex (|.|^3 of an affine function, non-negative weights), with
+    h'(m) = -3 sum w d r |r| and h''(m) = 6 sum w d^2 |r| for r = f - m d, so h' is increasing
+    and h'(0) = -3 sum w d f^2 <= 0: Newton's method inside a bracket [lo, hi] with
+    h'(lo) <= 0 <= h'(hi), bisecting whenever a Newton step leaves it. Returns m0 when no point
+    carries both d > 0 and w > 0 (h does not depend on m)."""
+    n = f.shape[0]
+    active = 0
+    for i in range(n):
+        if w[i] > 0.0 and d[i] > 0.0:
+            active += 1
+    if active == 0:
+        return m0
+
+    lo = 0.0
+    g1_lo, _ = _l3_derivatives(d, f, w, 0.0)
+    if g1_lo >= 0.0:  # every active f is 0: m = 0 is optimal
+        return 0.0
+    hi = max(m0, 1e-300)
+    g1, g2 = _l3_derivatives(d, f, w, hi)
+    while g1 < 0.0:
+        lo = hi
+        hi *= 2.0
+        g1, g2 = _l3_derivatives(d, f, w, hi)
+    m = min(max(m0, lo), hi)
+    g1, g2 = _l3_derivatives(d, f, w, m)
+    for _ in range(200):
+        if g1 < 0.0:
+            lo = m
+        else:
+            hi = m
+        step_ok = g2 > 0.0
+        if step_ok:
+            m_new = m - g1 / g2
+            step_ok = lo < m_new < hi
+        if not step_ok:
+            m_new = 0.5 * (lo + hi)
+        if abs(m_new - m) <= 1e-14 * max(m_new, 1e-300) or hi - lo <= 1e-15 * hi:
+            return m_new
+        m = m_new
+        g1, g2 = _l3_derivatives(d, f, w, m)
+    return m
+
+
+@njit(cache=True)
+def l3_magnitude_of(m, base, bdirs, bf, bpdf, vx, vz, alpha, m0):
+    """The L3-optimal magnitude of the shape ``m`` on the published estimator's sample sets: the
+    fixed point set drawn at ``m`` reproduces error_resampled at ``m`` term by term, so this is
+    argmin over the magnitude of the estimate the fit minimized over the shape."""
+    fd, ff, fw = fixed_point_set(m, m0, base, bdirs, bf, bpdf, vx, vz, alpha)
+    inv, det = _inv_det(m)
+    inv_det = 1.0 / abs(det)
+    d = np.empty(ff.shape[0])
+    for i in range(ff.shape[0]):
+        d[i] = _ltc_density(inv, inv_det, fd[i, 0], fd[i, 1], fd[i, 2])
+    return l3_magnitude(d, ff, fw, m0)
+
+
+@njit(cache=True)
 def fit_cell(
     vx, vz, alpha, u_ref, base, start, iso, identity_frame, mode, rounds,
-    step, tol, max_iter, xtol, best_of_last, u_polish, base_polish, polish_step,
+    step, tol, max_iter, xtol, best_of_last, u_polish, base_polish, polish_step, l3_mag,
 ):  # fmt: skip
     """Fit one cell. ``mode`` 0: the published objective (LTC samples follow the parameters);
     1: ``rounds`` fits on a fixed point set drawn from the current LTC, each started from the last.
     A non-empty ``u_polish`` (with its cosine directions ``base_polish``) then polishes the fit on
     a larger fixed point set drawn from the fitted LTC and the reference (converged Nelder-Mead
     from the fit, step ``polish_step``), and takes the magnitude and Fresnel average from that
-    larger reference set; the frame stays the first stage's.
+    larger reference set; the frame stays the first stage's. ``l3_mag``: replace the magnitude
+    (the albedo estimate) by the L3-optimal magnitude of the fitted shape on the final stage's
+    sample sets (:func:`l3_magnitude_of`) and scale the Fresnel average by the same factor, so
+    that the lobe for every f0 is the same multiple of the albedo-normalized one.
     Returns (x, M, magnitude, fresnel, average_dir, l3, l1, nfev, nit, converged), the errors
     estimated with the final stage's sample sets."""
     bdirs, bf, bpdf = brdf_samples(vx, vz, alpha, u_ref)
@@ -401,6 +481,12 @@ def fit_cell(
         if after <= before:
             x, converged = xp, conv_p
     m = _matrix_of(x, iso, zx, zz)
+    if l3_mag:
+        albedo = magnitude
+        magnitude = l3_magnitude_of(m, base, bdirs, bf, bpdf, vx, vz, alpha, albedo)
+        if albedo > 0.0:
+            fresnel *= magnitude / albedo
+        nfev += 1  # the fixed point set costs one evaluation of the re-sampled objective
     l3 = error_resampled(m, magnitude, base, bdirs, bf, bpdf, vx, vz, alpha, 3)
     l1 = error_resampled(m, magnitude, base, bdirs, bf, bpdf, vx, vz, alpha, 1)
     return x, m, magnitude, fresnel, avg, l3, l1, nfev, nit, converged
