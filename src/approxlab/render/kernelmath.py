@@ -50,14 +50,13 @@ def sincos_2pi(u):  # pragma: no cover - compiled
         - 1.38888888888730564116e-3) * z + 4.16666666666665929218e-2
     )  # fmt: skip
     c = 1.0 - 0.5 * z + z * z * c
-    k = int(q) & 3  # quadrant: (sin, cos) of x + k pi / 2
-    if k == 0:
-        return s, c
-    if k == 1:
-        return c, -s
-    if k == 2:
-        return -s, -c
-    return -c, s
+    # Quadrant k: (sin, cos) of x + k pi / 2 is (s, c), (c, -s), (-s, -c), (-c, s), written as
+    # selects (no branches or switch), so that loops calling this vectorize.
+    k = int(q) & 3
+    odd = (k & 1) == 1
+    sa = c if odd else s
+    ca = s if odd else c
+    return (-sa if k >= 2 else sa), (-ca if (k == 1) | (k == 2) else ca)
 
 
 @njit(cache=True, inline="always")

@@ -145,23 +145,55 @@ def _pixel_seeds(seed, pixel, seeds):  # pragma: no cover - compiled
         seeds[d] = np.int64(_hash3(seed, pixel, d) & _MASK32)
 
 
-@njit(cache=True, inline="always")
-def _uniform(points, k, d, pixel, seed, seeds, sampler):  # pragma: no cover - compiled
-    """Dimension ``d`` of sample ``k`` of pixel ``pixel`` in [0, 1)."""
+# ---------------------------------------------------------------------------------------------
+# The per-pixel block buffer. Each pixel runs its samples a block of _BATCH at a time through
+# stages that are plain loops over the block, reading and writing rows of one float64 buffer
+# (_ROWS x _BATCH, flat). Rows at constant offsets of one array are what lets LLVM prove that a
+# stage's loads and stores never overlap, so it vectorizes the arithmetic stages (AVX2/AVX-512)
+# without runtime alias checks; separate arrays per quantity defeated it.
+# ---------------------------------------------------------------------------------------------
+
+#: Samples per block.
+_BATCH = 128
+#: Pixels per dynamically scheduled chunk of the parallel loop.
+_CHUNK = 16
+_U = 0  # rows 0-3: the sample points, dimension d in row d
+# BSDF technique: f / p_b (0 where invalid), p_b, equirect (u, v) of the world direction, v.h
+_B_RATIO, _B_PDF, _B_U, _B_V, _B_VH = 4, 5, 6, 7, 8
+# Emitter technique: the same, plus cos theta and the exact p_e of the sampled texel, its texel
+_E_RATIO, _E_PDF, _E_U, _E_V, _E_VH, _E_CT, _E_PE, _E_ROW, _E_COL = range(9, 18)
+_Y = 18  # rows 18-20: the sample's estimate Y, per RGB channel
+_ROWS = 21
+
+
+@njit(cache=True, error_model="numpy")
+def _uniform_stage(points, k0, n, pixel, seed, seeds, sampler, buf):  # pragma: no cover
+    """Rows _U + d of ``buf``: dimension d of samples k0 .. k0 + n - 1 of ``pixel``, in [0, 1).
+
+    ``points`` is the bit-reversed Sobol table (4, spp) of :func:`_sobol_points`."""
     if sampler == 0:
-        return _owen_reversed(points[k, d], seeds[d])
-    h = _hash3(seed, pixel, np.uint64(k) * np.uint64(8) + np.uint64(d))
-    return float(np.int64(h >> np.uint64(11))) * (1.0 / 9007199254740992.0)
+        for d in range(4):
+            sd = seeds[d]
+            for t in range(min(n, _BATCH)):
+                buf[(_U + d) * _BATCH + t] = _owen_reversed(points[d, k0 + t], sd)
+    else:
+        for d in range(4):
+            for t in range(min(n, _BATCH)):
+                h = _hash3(seed, pixel, np.uint64(k0 + t) * np.uint64(8) + np.uint64(d))
+                buf[(_U + d) * _BATCH + t] = float(np.int64(h >> np.uint64(11))) * (
+                    1.0 / 9007199254740992.0
+                )
 
 
 @cache
 def _sobol_points(spp: int) -> np.ndarray:
-    """The first ``spp`` points of the unscrambled 4-D Sobol sequence, 32 bits, bit-reversed."""
+    """The first ``spp`` points of the unscrambled 4-D Sobol sequence, 32 bits, bit-reversed,
+    dimension-major (4, spp)."""
     m = max(0, int(np.ceil(np.log2(spp))))
     pts = qmc.Sobol(d=4, scramble=False, bits=32).random_base2(m)[:spp]
     ints = np.round(pts * 4294967296.0).astype(np.int64)
     bits = (ints[..., None] >> np.arange(32)) & 1  # bit b of each value
-    out = (bits << (31 - np.arange(32))).sum(-1).astype(np.int64)
+    out = np.ascontiguousarray((bits << (31 - np.arange(32))).sum(-1).astype(np.int64).T)
     out.flags.writeable = False
     return out
 
@@ -171,9 +203,13 @@ def _uniforms_kernel(points, pixels, spp, seed, sampler, out):  # pragma: no cov
     for p in prange(pixels.shape[0]):
         seeds = np.empty(4, np.int64)
         _pixel_seeds(seed, pixels[p], seeds)
-        for k in range(spp):
-            for d in range(4):
-                out[p, k, d] = _uniform(points, k, d, pixels[p], seed, seeds, sampler)
+        buf = np.empty(_ROWS * _BATCH)
+        for k0 in range(0, spp, _BATCH):
+            n = min(_BATCH, spp - k0)
+            _uniform_stage(points, k0, n, pixels[p], seed, seeds, sampler, buf)
+            for t in range(min(n, _BATCH)):
+                for d in range(4):
+                    out[p, k0 + t, d] = buf[(_U + d) * _BATCH + t]
 
 
 def pixel_uniforms(
@@ -190,97 +226,84 @@ def pixel_uniforms(
 
 
 # ---------------------------------------------------------------------------------------------
-# Scalar GGX, env lookup and env sampling for the kernel (the numpy versions are the references).
+# The stages. Arithmetic stages are branch-free loops (selects, no early exits, no calls but
+# sqrt), so that LLVM vectorizes them; the two that load from the map or search its CDFs are
+# separate, so that their independent loads overlap.
 # ---------------------------------------------------------------------------------------------
-
-
-@njit(cache=True, inline="always")
-def _vndf_normal(vx, vy, vz, alpha, u0, u1):  # pragma: no cover - compiled
-    """Heitz 2018 visible-normal sample, written exactly as references.sampling does it."""
-    sx, sy, sz = alpha * vx, alpha * vy, vz
-    n = np.sqrt(sx * sx + sy * sy + sz * sz)
-    sx, sy, sz = sx / n, sy / n, sz / n
-    lensq = sx * sx + sy * sy
-    if lensq > 0.0:
-        inv = 1.0 / np.sqrt(lensq)
-        ax, ay = -sy * inv, sx * inv
-    else:
-        ax, ay = 1.0, 0.0
-    # t2_axis = s x (ax, ay, 0)
-    bx, by, bz = -sz * ay, sz * ax, sx * ay - sy * ax
-    r = np.sqrt(u0)
-    sin_phi, cos_phi = sincos_2pi(u1)
-    t1 = r * cos_phi
-    t2 = r * sin_phi
-    s = 0.5 * (1.0 + sz)
-    t2 = (1.0 - s) * np.sqrt(max(0.0, 1.0 - t1 * t1)) + s * t2
-    t3 = np.sqrt(max(0.0, 1.0 - t1 * t1 - t2 * t2))
-    nx = t1 * ax + t2 * bx + t3 * sx
-    ny = t1 * ay + t2 * by + t3 * sy
-    nz = t2 * bz + t3 * sz
-    hx, hy, hz = alpha * nx, alpha * ny, max(0.0, nz)
-    n = np.sqrt(hx * hx + hy * hy + hz * hz)
-    if n > 0.0:
-        return hx / n, hy / n, hz / n
-    return 0.0, 0.0, 0.0
-
-
-@njit(cache=True, inline="always")
-def _lobe_pdf(vx, vy, vz, lx, ly, lz, a2, separable):  # pragma: no cover - compiled
-    """(f with F = 1, VNDF pdf, v.h) at l; the forms of references.ggx (q = |w_z|(1 + 2 Lambda))."""
-    hx, hy, hz = vx + lx, vy + ly, vz + lz
-    hn2 = hx * hx + hy * hy + hz * hz
-    if hn2 <= 0.0:
-        return 0.0, 0.0, 0.0
-    dd = hx * hx + hy * hy + a2 * hz * hz
-    d = a2 * hn2 * hn2 / (np.pi * dd * dd) if hz > 0.0 else 0.0
-    qv = np.sqrt(vz * vz + a2 * (vx * vx + vy * vy))
-    pdf = d / (2.0 * (vz + qv))
-    vdoth = (vx * hx + vy * hy + vz * hz) / np.sqrt(hn2)
-    if lz <= 0.0:
-        return 0.0, pdf, vdoth
-    ql = np.sqrt(lz * lz + a2 * (lx * lx + ly * ly))
-    if separable:
-        f = d * (2.0 * lz / (lz + ql)) / (2.0 * (vz + qv))
-    else:
-        f = d * lz / (2.0 * (qv * lz + ql * vz))
-    return f, pdf, vdoth
-
-
-#: Samples per batch: each pixel's samples go through the kernel's stages a batch at a time.
-_BATCH = 64
-#: Pixels per dynamically scheduled chunk of the parallel loop.
-_CHUNK = 64
-
-
-@njit(cache=True, inline="always")
-def _bilinear(rec, u, v, out):  # pragma: no cover - compiled
-    """EnvMap.lookup at (u, v) from the texel records (RGB in channels 0-2): bilinear between
-    texel centres, periodic in u, clamped in v."""
-    h, w = rec.shape[0], rec.shape[1]
-    x = u * w - 0.5
-    y = min(max(v * h - 0.5, 0.0), h - 1.0)
-    x0 = np.floor(x)
-    y0 = min(np.floor(y), max(h - 2, 0))
-    fx, fy = x - x0, y - y0
-    i0 = int(y0)
-    i1 = min(i0 + 1, h - 1)
-    j0 = int(x0) % w
-    j1 = (j0 + 1) % w
-    for c in range(3):
-        top = rec[i0, j0, c] * (1.0 - fx) + rec[i0, j1, c] * fx
-        bottom = rec[i1, j0, c] * (1.0 - fx) + rec[i1, j1, c] * fx
-        out[c] = top * (1.0 - fy) + bottom * fy
 
 
 @njit(cache=True, inline="always")
 def _equirect(dx, dy, dz):  # pragma: no cover - compiled
     """(u, v) of a world direction (envmap.direction_to_equirect); acos(d_y / |d|) is taken as
     atan2(sqrt(d_x^2 + d_z^2), d_y), equal and better conditioned near the poles."""
-    u = 0.5 + atan2(dx, -dz) / (2.0 * np.pi)
-    if u >= 1.0:
-        u -= 1.0
-    return u, atan2(np.sqrt(dx * dx + dz * dz), dy) / np.pi
+    u = 0.5 + atan2(dx, -dz) * (0.5 / np.pi)
+    u = u - 1.0 if u >= 1.0 else u
+    return u, atan2(np.sqrt(dx * dx + dz * dz), dy) * (1.0 / np.pi)
+
+
+@njit(cache=True, inline="always")
+def _ndf_ratio(vx, vy, vz, qv, a2, separable, hx, hy, hz, lx, ly, lz):  # pragma: no cover
+    """(D(h), f / p_b) for unit h and l = reflect(v, h), in the forms of references.ggx with
+    q(w) = |w_z| (1 + 2 Lambda(w)): f = D G2 / (4 v_z), p_b = D G1(v) / (4 v_z), so
+    f / p_b = G2 / G1(v) = l_z (v_z + q_v) / (q_v l_z + q_l v_z) (height-correlated) or
+    G1(l) = 2 l_z / (l_z + q_l) (separable). D is 0 for h_z <= 0."""
+    dd = hx * hx + hy * hy + a2 * hz * hz
+    d = a2 / (np.pi * dd * dd) if hz > 0.0 else 0.0
+    ql = np.sqrt(lz * lz + a2 * (lx * lx + ly * ly))
+    if separable:
+        ratio = 2.0 * lz / (lz + ql)
+    else:
+        ratio = lz * (vz + qv) / (qv * lz + ql * vz)
+    return d, ratio
+
+
+@njit(cache=True, error_model="numpy")
+def _bsdf_stage(buf, n, R, vx, vy, vz, alpha, a2, qv, separable):  # pragma: no cover
+    """VNDF directions (Heitz 2018, as references.sampling writes it) from rows _U, _U + 1:
+    rows _B_*: f / p_b (0 where invalid), p_b, equirect (u, v) of the world direction, v.h.
+
+    The view's stretched frame is per pixel. h is the sampled (unit) normal, which is
+    normalize(v + l) wherever v.h > 0, the only case that is valid."""
+    sx, sy, sz = alpha * vx, alpha * vy, vz
+    norm = np.sqrt(sx * sx + sy * sy + sz * sz)
+    sx, sy, sz = sx / norm, sy / norm, sz / norm
+    lensq = sx * sx + sy * sy
+    if lensq > 0.0:
+        ax, ay = -sy / np.sqrt(lensq), sx / np.sqrt(lensq)
+    else:
+        ax, ay = 1.0, 0.0
+    bx, by, bz = -sz * ay, sz * ax, sx * ay - sy * ax  # s x (ax, ay, 0)
+    s = 0.5 * (1.0 + sz)
+    den2 = 2.0 * (vz + qv)
+    r00, r01, r02 = R[0, 0], R[0, 1], R[0, 2]
+    r10, r11, r12 = R[1, 0], R[1, 1], R[1, 2]
+    r20, r21, r22 = R[2, 0], R[2, 1], R[2, 2]
+    for t in range(min(n, _BATCH)):
+        r = np.sqrt(buf[_U * _BATCH + t])
+        sin_phi, cos_phi = sincos_2pi(buf[(_U + 1) * _BATCH + t])
+        t1 = r * cos_phi
+        t2 = (1.0 - s) * np.sqrt(max(0.0, 1.0 - t1 * t1)) + s * (r * sin_phi)
+        t3 = np.sqrt(max(0.0, 1.0 - t1 * t1 - t2 * t2))
+        mx = alpha * (t1 * ax + t2 * bx + t3 * sx)
+        my = alpha * (t1 * ay + t2 * by + t3 * sy)
+        mz = max(0.0, t2 * bz + t3 * sz)
+        hn = np.sqrt(mx * mx + my * my + mz * mz)
+        inv = 1.0 / hn if hn > 0.0 else 0.0
+        hx, hy, hz = mx * inv, my * inv, mz * inv
+        vh = vx * hx + vy * hy + vz * hz
+        lx, ly, lz = 2.0 * vh * hx - vx, 2.0 * vh * hy - vy, 2.0 * vh * hz - vz
+        d, ratio = _ndf_ratio(vx, vy, vz, qv, a2, separable, hx, hy, hz, lx, ly, lz)
+        ok = (lz > 0.0) & (d > 0.0) & (vh > 0.0) & (ratio > 0.0)
+        buf[_B_RATIO * _BATCH + t] = ratio if ok else 0.0
+        buf[_B_PDF * _BATCH + t] = d / den2
+        buf[_B_VH * _BATCH + t] = vh
+        eu, ev = _equirect(
+            r00 * lx + r10 * ly + r20 * lz,
+            r01 * lx + r11 * ly + r21 * lz,
+            r02 * lx + r12 * ly + r22 * lz,
+        )
+        buf[_B_U * _BATCH + t] = eu
+        buf[_B_V * _BATCH + t] = ev
 
 
 @njit(cache=True, inline="always")
@@ -296,19 +319,83 @@ def _search(cdf, lo, hi, x):  # pragma: no cover - compiled
 
 
 @njit(cache=True, inline="always")
-def _guided_search(cdf, guide, n, x):  # pragma: no cover - compiled
-    """_search(cdf, 0, n, x) for x in [0, 1), narrowed by a guide table (envsampling.guide_table):
-    the same bin in expected O(1) steps. guide.size - 1 is a power of two, so g is exact."""
-    g = int(x * (guide.shape[0] - 1))
-    return _search(cdf, guide[g], min(guide[g + 1] + 1, n), x)
+def _guided_at(cdf, base, guide, gbase, cells, n, x):  # pragma: no cover - compiled
+    """The bin k in [0, n) of x in [0, 1) for the CDF cdf[base : base + n + 1], narrowed by its
+    guide table guide[gbase : gbase + cells + 1] (envsampling.guide_table): the same bin as a
+    full binary search, in expected O(1) steps. cells is a power of two, so g is exact."""
+    g = gbase + int(x * cells)
+    lo = base + guide[g]
+    return _search(cdf, lo, min(base + guide[g + 1] + 1, base + n), x) - base
 
 
 @njit(cache=True, inline="always")
-def _schlick(f0, vdoth, c):  # pragma: no cover - compiled
-    """Schlick's F(v.h) for channel c."""
-    m = 1.0 - min(max(vdoth, 0.0), 1.0)
-    m2 = m * m
-    return f0[c] + (1.0 - f0[c]) * (m2 * m2 * m)
+def _guided_search(cdf, guide, n, x):  # pragma: no cover - compiled
+    """_search(cdf, 0, n, x) for x in [0, 1), narrowed by a guide table."""
+    return _guided_at(cdf, 0, guide, 0, guide.shape[0] - 1, n, x)
+
+
+@njit(cache=True, inline="always")
+def _remainder(u, lo, hi):  # pragma: no cover - compiled
+    """Position of u in its bin [lo, hi), clamped to [0, 1] (0 for an empty bin)."""
+    return min(max((u - lo) / (hi - lo), 0.0), 1.0) if hi > lo else 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def _emitter_search(buf, n, row_cdf, col_cdf, row_guide, col_guide, cos_edges,
+                    texel_pdf):  # fmt: skip  # pragma: no cover - compiled
+    """The inversion of envsampling.EnvSampler.sample from rows _U + 2, _U + 3: the texel
+    (rows _E_ROW, _E_COL), its exact pdf (_E_PE), cos theta (_E_CT) and u (_E_U) of the sample.
+    ``col_cdf`` and ``col_guide`` are flat (row i's conditional at i (W + 1), its guide at
+    i (G + 1)), so no array views are made per sample."""
+    h, w = row_cdf.shape[0] - 1, texel_pdf.shape[1]
+    rcells = row_guide.shape[0] - 1
+    ccells = col_guide.shape[0] // h - 1
+    for t in range(min(n, _BATCH)):
+        u2 = buf[(_U + 2) * _BATCH + t]
+        u3 = buf[(_U + 3) * _BATCH + t]
+        i = _guided_at(row_cdf, 0, row_guide, 0, rcells, h, u2)
+        t0 = _remainder(u2, row_cdf[i], row_cdf[i + 1])
+        base = i * (w + 1)
+        j = _guided_at(col_cdf, base, col_guide, i * (ccells + 1), ccells, w, u3)
+        t1 = _remainder(u3, col_cdf[base + j], col_cdf[base + j + 1])
+        buf[_E_CT * _BATCH + t] = cos_edges[i] + t0 * (cos_edges[i + 1] - cos_edges[i])
+        buf[_E_U * _BATCH + t] = (j + t1) / w
+        buf[_E_PE * _BATCH + t] = texel_pdf[i, j]
+        buf[_E_ROW * _BATCH + t] = i
+        buf[_E_COL * _BATCH + t] = j
+
+
+@njit(cache=True, error_model="numpy")
+def _emitter_stage(buf, n, R, vx, vy, vz, a2, qv, separable):  # pragma: no cover - compiled
+    """Emitter directions from rows _E_CT, _E_U (uniform in solid angle inside the texel): rows
+    _E_RATIO (f / p_e, 0 where invalid), _E_PDF (p_b), _E_V and _E_VH."""
+    den2 = 2.0 * (vz + qv)
+    r00, r01, r02 = R[0, 0], R[0, 1], R[0, 2]
+    r10, r11, r12 = R[1, 0], R[1, 1], R[1, 2]
+    r20, r21, r22 = R[2, 0], R[2, 1], R[2, 2]
+    for t in range(min(n, _BATCH)):
+        ct = buf[_E_CT * _BATCH + t]
+        eu = buf[_E_U * _BATCH + t]
+        st = np.sqrt(max(0.0, 1.0 - ct * ct))
+        buf[_E_V * _BATCH + t] = atan2(st, ct) * (1.0 / np.pi)  # acos(ct) / pi
+        sin_phi, cos_phi = sincos_2pi(eu - 0.5)
+        wx, wy, wz = st * sin_phi, ct, -st * cos_phi
+        lx = r00 * wx + r01 * wy + r02 * wz
+        ly = r10 * wx + r11 * wy + r12 * wz
+        lz = r20 * wx + r21 * wy + r22 * wz
+        mx, my, mz = vx + lx, vy + ly, vz + lz
+        hn = np.sqrt(mx * mx + my * my + mz * mz)
+        inv = 1.0 / hn if hn > 0.0 else 0.0
+        hx, hy, hz = mx * inv, my * inv, mz * inv
+        d, ratio = _ndf_ratio(vx, vy, vz, qv, a2, separable, hx, hy, hz, lx, ly, lz)
+        pb = d / den2
+        pe = buf[_E_PE * _BATCH + t]
+        # f / p_e = (f / p_b) p_b / p_e, f = ratio * p_b; valid where l_z, p_e and f are > 0.
+        f = ratio * pb
+        ok = (lz > 0.0) & (pe > 0.0) & (f > 0.0)
+        buf[_E_RATIO * _BATCH + t] = f / pe if ok else 0.0
+        buf[_E_PDF * _BATCH + t] = pb
+        buf[_E_VH * _BATCH + t] = vx * hx + vy * hy + vz * hz
 
 
 @njit(cache=True, inline="always")
@@ -321,128 +408,104 @@ def _heuristic(p_this, p_other, code):  # pragma: no cover - compiled
     return a / (a + b)
 
 
-@njit(cache=True)
-def _bsdf_stage(R, vx, vy, vz, alpha, a2, separable, points, k0, n, pixel, seed, seeds,
-                sampler, ok, ratio, pdf, eu, ev, vdoth):  # fmt: skip  # pragma: no cover
-    """VNDF directions of samples k0 .. k0 + n - 1: validity, f / p_b, p_b, equirect (u, v) of
-    the world direction and v.h. Arithmetic only, no memory traffic beyond the sample points."""
-    for t in range(n):
-        u0 = _uniform(points, k0 + t, 0, pixel, seed, seeds, sampler)
-        u1 = _uniform(points, k0 + t, 1, pixel, seed, seeds, sampler)
-        hx, hy, hz = _vndf_normal(vx, vy, vz, alpha, u0, u1)
-        vh = vx * hx + vy * hy + vz * hz
-        lx, ly, lz = 2.0 * vh * hx - vx, 2.0 * vh * hy - vy, 2.0 * vh * hz - vz
-        f, pb, vdoth[t] = _lobe_pdf(vx, vy, vz, lx, ly, lz, a2, separable)
-        ok[t] = lz > 0.0 and pb > 0.0 and f > 0.0
-        ratio[t] = f / pb if ok[t] else 0.0
-        pdf[t] = pb
-        wx = R[0, 0] * lx + R[1, 0] * ly + R[2, 0] * lz
-        wy = R[0, 1] * lx + R[1, 1] * ly + R[2, 1] * lz
-        wz = R[0, 2] * lx + R[1, 2] * ly + R[2, 2] * lz
-        eu[t], ev[t] = _equirect(wx, wy, wz)
+@njit(cache=True, inline="always")
+def _add_lookup(buf, t, rec, i, j, u, v, weight, vdoth, use_f0, f0r, f0g, f0b):  # pragma: no cover
+    """Adds weight L(u, v) (x Schlick's F(v.h) per channel) to rows _Y of sample t; L is
+    EnvMap.lookup from the texel records: bilinear between texel centres, periodic in u,
+    clamped in v. (i, j) is the texel the weight's p_e came from (the record's channel 3)."""
+    h, w = rec.shape[0], rec.shape[1]
+    x = u * w - 0.5
+    y = min(max(v * h - 0.5, 0.0), h - 1.0)
+    x0 = np.floor(x)
+    y0 = min(np.floor(y), max(h - 2, 0))
+    fx, fy = x - x0, y - y0
+    i0 = int(y0)
+    i1 = min(i0 + 1, h - 1)
+    j0 = int(x0)
+    j0 = j0 + w if j0 < 0 else j0  # x >= -0.5, so x0 >= -1
+    j1 = j0 + 1
+    j1 = 0 if j1 >= w else j1
+    w00, w01 = (1.0 - fx) * (1.0 - fy), fx * (1.0 - fy)
+    w10, w11 = (1.0 - fx) * fy, fx * fy
+    rgb = (
+        w00 * rec[i0, j0, 0] + w01 * rec[i0, j1, 0] + w10 * rec[i1, j0, 0] + w11 * rec[i1, j1, 0],
+        w00 * rec[i0, j0, 1] + w01 * rec[i0, j1, 1] + w10 * rec[i1, j0, 1] + w11 * rec[i1, j1, 1],
+        w00 * rec[i0, j0, 2] + w01 * rec[i0, j1, 2] + w10 * rec[i1, j0, 2] + w11 * rec[i1, j1, 2],
+    )
+    if use_f0:
+        m = 1.0 - min(max(vdoth, 0.0), 1.0)
+        m5 = m * m * m * m * m
+        buf[_Y * _BATCH + t] += rgb[0] * weight * (f0r + (1.0 - f0r) * m5)
+        buf[(_Y + 1) * _BATCH + t] += rgb[1] * weight * (f0g + (1.0 - f0g) * m5)
+        buf[(_Y + 2) * _BATCH + t] += rgb[2] * weight * (f0b + (1.0 - f0b) * m5)
+    else:
+        buf[_Y * _BATCH + t] += rgb[0] * weight
+        buf[(_Y + 1) * _BATCH + t] += rgb[1] * weight
+        buf[(_Y + 2) * _BATCH + t] += rgb[2] * weight
 
 
-@njit(cache=True)
-def _emitter_stage(R, vx, vy, vz, a2, separable, row_cdf, col_cdf, row_guide, col_guide,
-                   cos_edges, texel_pdf, points, k0, n, pixel, seed, seeds, sampler, ok, ratio,
-                   pdf, eu, ev, vdoth, row, col):  # fmt: skip  # pragma: no cover
-    """Emitter directions (envsampling.EnvSampler.sample) of samples k0 .. k0 + n - 1: validity,
-    f / p_e, p_b, equirect (u, v), v.h and the sampled texel."""
-    h, w = row_cdf.shape[0] - 1, col_cdf.shape[1] - 1
-    for t in range(n):
-        u2 = _uniform(points, k0 + t, 2, pixel, seed, seeds, sampler)
-        u3 = _uniform(points, k0 + t, 3, pixel, seed, seeds, sampler)
-        i = _guided_search(row_cdf, row_guide, h, u2)
-        lo, hi = row_cdf[i], row_cdf[i + 1]
-        t0 = min(max((u2 - lo) / (hi - lo), 0.0), 1.0) if hi > lo else 0.0
-        j = _guided_search(col_cdf[i], col_guide[i], w, u3)
-        lo, hi = col_cdf[i, j], col_cdf[i, j + 1]
-        t1 = min(max((u3 - lo) / (hi - lo), 0.0), 1.0) if hi > lo else 0.0
-        ct = cos_edges[i] + t0 * (cos_edges[i + 1] - cos_edges[i])
-        st = np.sqrt(max(0.0, 1.0 - ct * ct))
-        eu[t] = (j + t1) / w
-        ev[t] = atan2(st, ct) / np.pi  # acos(ct) / pi
-        sin_phi, cos_phi = sincos_2pi(eu[t] - 0.5)
-        wx, wy, wz = st * sin_phi, ct, -st * cos_phi
-        lx = R[0, 0] * wx + R[0, 1] * wy + R[0, 2] * wz
-        ly = R[1, 0] * wx + R[1, 1] * wy + R[1, 2] * wz
-        lz = R[2, 0] * wx + R[2, 1] * wy + R[2, 2] * wz
-        pe = texel_pdf[i, j]
-        f, pdf[t], vdoth[t] = _lobe_pdf(vx, vy, vz, lx, ly, lz, a2, separable)
-        ok[t] = lz > 0.0 and pe > 0.0 and f > 0.0
-        ratio[t] = f / pe if ok[t] else 0.0
-        row[t], col[t] = i, j
-
-
-@njit(cache=True)
-def _shade_stage(rec, f0, use_f0, heuristic, bsdf, n, ok, ratio, pdf, eu, ev, vdoth, row, col,
-                 y):  # fmt: skip  # pragma: no cover - compiled
-    """Adds each valid sample's MIS-weighted L f / p (x Schlick's F) to y (n, 3): the stage that
-    reads the map, one independent lookup per sample so that their cache misses overlap.
+@njit(cache=True, error_model="numpy")
+def _shade_stage(buf, n, rec, bsdf, heuristic, use_f0, f0r, f0g, f0b):  # pragma: no cover
+    """Adds each sample's MIS-weighted L f / p (x Schlick's F) of one technique to rows _Y: the
+    stage that reads the map, one independent lookup per sample so that cache misses overlap.
 
     The weights take both pdfs at the sample's texel, p_e from the records' float32 copy (the
-    BSDF technique's texel from (u, v), the emitter's the sampled one), p_b exact."""
+    BSDF technique's texel from (u, v), the emitter's the sampled one), p_b exact. Invalid
+    samples carry ratio 0 and add 0 (their weight is not computed: 0 / 0 would be NaN)."""
     h, w = rec.shape[0], rec.shape[1]
-    rad = np.empty(3)
-    for t in range(n):
-        if not ok[t]:
-            continue
-        if bsdf:
-            i, j = min(int(ev[t] * h), h - 1), min(int(eu[t] * w), w - 1)
-        else:
-            i, j = row[t], col[t]
-        pe = np.float64(rec[i, j, 3])
-        if bsdf:
-            weight = _heuristic(pdf[t], pe, heuristic) * ratio[t]
-        else:
-            weight = _heuristic(pe, pdf[t], heuristic) * ratio[t]
-        _bilinear(rec, eu[t], ev[t], rad)
-        for c in range(3):
-            y[t, c] += rad[c] * (weight * _schlick(f0, vdoth[t], c) if use_f0 else weight)
+    if bsdf:
+        for t in range(min(n, _BATCH)):
+            u, v = buf[_B_U * _BATCH + t], buf[_B_V * _BATCH + t]
+            i, j = min(int(v * h), h - 1), min(int(u * w), w - 1)
+            ratio = buf[_B_RATIO * _BATCH + t]
+            hw = _heuristic(buf[_B_PDF * _BATCH + t], np.float64(rec[i, j, 3]), heuristic)
+            weight = hw * ratio if ratio > 0.0 else 0.0
+            _add_lookup(buf, t, rec, i, j, u, v, weight, buf[_B_VH * _BATCH + t], use_f0,
+                        f0r, f0g, f0b)  # fmt: skip
+    else:
+        for t in range(min(n, _BATCH)):
+            i, j = int(buf[_E_ROW * _BATCH + t]), int(buf[_E_COL * _BATCH + t])
+            ratio = buf[_E_RATIO * _BATCH + t]
+            hw = _heuristic(np.float64(rec[i, j, 3]), buf[_E_PDF * _BATCH + t], heuristic)
+            weight = hw * ratio if ratio > 0.0 else 0.0
+            _add_lookup(buf, t, rec, i, j, buf[_E_U * _BATCH + t], buf[_E_V * _BATCH + t],
+                        weight, buf[_E_VH * _BATCH + t], use_f0, f0r, f0g, f0b)  # fmt: skip
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def _reference_kernel(
     frames, views, pixels, alpha, f0, use_f0, separable, rec, texel_pdf, row_cdf, col_cdf,
     row_guide, col_guide, cos_edges, points, spp, seed, sampler, heuristic, mean, var,
 ):  # fmt: skip  # pragma: no cover - compiled
-    """Per pixel, batches of _BATCH samples through the stages: BSDF directions, their lookups,
-    emitter directions, their lookups; then the running sums of Y and Y^2."""
+    """Per pixel, blocks of _BATCH samples through the stages: sample points, BSDF directions,
+    their lookups, emitter texels, their directions, their lookups; then the sums of Y, Y^2."""
     a2 = alpha * alpha
     for p in prange(frames.shape[0]):
         R = frames[p]
         vx, vy, vz = views[p, 0], views[p, 1], views[p, 2]
-        pixel = pixels[p]
+        qv = np.sqrt(vz * vz + a2 * (vx * vx + vy * vy))
         seeds = np.empty(4, np.int64)
-        _pixel_seeds(seed, pixel, seeds)
-        ok = np.empty(_BATCH, np.bool_)
-        ratio, pdf = np.empty(_BATCH), np.empty(_BATCH)
-        eu, ev, vdoth = np.empty(_BATCH), np.empty(_BATCH), np.empty(_BATCH)
-        row, col = np.empty(_BATCH, np.int64), np.empty(_BATCH, np.int64)
-        y = np.empty((_BATCH, 3))
+        _pixel_seeds(seed, pixels[p], seeds)
+        buf = np.empty(_ROWS * _BATCH)
         s1 = np.zeros(3)
         s2 = np.zeros(3)
-        if vz <= 0.0:
-            spp_here = 0
-        else:
-            spp_here = spp
+        spp_here = spp if vz > 0.0 else 0
         for k0 in range(0, spp_here, _BATCH):
             n = min(_BATCH, spp - k0)
-            y[:n] = 0.0
-            _bsdf_stage(R, vx, vy, vz, alpha, a2, separable, points, k0, n, pixel, seed, seeds,
-                        sampler, ok, ratio, pdf, eu, ev, vdoth)  # fmt: skip
-            _shade_stage(rec, f0, use_f0, heuristic, True, n, ok, ratio, pdf, eu, ev, vdoth,
-                         row, col, y)  # fmt: skip
+            buf[_Y * _BATCH :] = 0.0
+            _uniform_stage(points, k0, n, pixels[p], seed, seeds, sampler, buf)
+            _bsdf_stage(buf, n, R, vx, vy, vz, alpha, a2, qv, separable)
+            _shade_stage(buf, n, rec, True, heuristic, use_f0, f0[0], f0[1], f0[2])
             if heuristic != 0:
-                _emitter_stage(R, vx, vy, vz, a2, separable, row_cdf, col_cdf, row_guide,
-                               col_guide, cos_edges, texel_pdf, points, k0, n, pixel, seed,
-                               seeds, sampler, ok, ratio, pdf, eu, ev, vdoth, row, col)  # fmt: skip
-                _shade_stage(rec, f0, use_f0, heuristic, False, n, ok, ratio, pdf, eu, ev,
-                             vdoth, row, col, y)  # fmt: skip
-            for t in range(n):
-                for c in range(3):
-                    s1[c] += y[t, c]
-                    s2[c] += y[t, c] * y[t, c]
+                _emitter_search(buf, n, row_cdf, col_cdf, row_guide, col_guide, cos_edges,
+                                texel_pdf)  # fmt: skip
+                _emitter_stage(buf, n, R, vx, vy, vz, a2, qv, separable)
+                _shade_stage(buf, n, rec, False, heuristic, use_f0, f0[0], f0[1], f0[2])
+            for c in range(3):
+                for t in range(min(n, _BATCH)):
+                    y = buf[(_Y + c) * _BATCH + t]
+                    s1[c] += y
+                    s2[c] += y * y
         for c in range(3):
             if vz <= 0.0:
                 mean[p, c] = 0.0
@@ -518,9 +581,9 @@ def shade_reference(
     with parallel_chunksize(_CHUNK):
         _reference_kernel(
             frames, views, flat, scene.alpha, f0, scene.f0 is not None, g2 == "separable",
-            es.texel_records, es.texel_pdf, es.row_cdf, es.col_cdf, es.row_guide, es.col_guide,
-            es.cos_edges, _sobol_points(spp), spp, seed, _SAMPLER_CODE[sampler],
-            _HEURISTIC_CODE[mis], mean, var,
+            es.texel_records, es.texel_pdf, es.row_cdf, es.col_cdf.ravel(), es.row_guide,
+            es.col_guide.ravel(), es.cos_edges, _sobol_points(spp), spp, seed,
+            _SAMPLER_CODE[sampler], _HEURISTIC_CODE[mis], mean, var,
         )  # fmt: skip
     return ReferenceRender(
         image=_unflatten(scene, flat, mean),
