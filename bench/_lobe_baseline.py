@@ -3,9 +3,11 @@
 Per cell, exactly this (the timed part is all of it):
 
 1. the point set, in plain numpy: the engine's own recipe (90 % VNDF directions, 10 % uniform on
-   the sphere, scrambled Sobol with the cell's seed, balance-heuristic weights), drawn with the
-   array samplers ``sample_vndf``/``pdf_vndf`` of ``references.sampling``, so both fitters
-   integrate over the same directions and their errors are comparable cell by cell;
+   the sphere, scrambled Sobol with the cell's seed, half of each plus their y-mirror images
+   when the problem mirrors, balance-heuristic weights), drawn with the array samplers
+   ``sample_vndf``/``pdf_vndf`` of ``references.sampling``, so both fitters integrate over the
+   same directions and their errors are comparable cell by cell (the baseline evaluates every
+   one of them: it does not fold the mirror pairs);
 2. the objective, the pure Monte Carlo L2 sum sum_i w_i (g(l_i) - f(l_i))^2, where every call
    re-evaluates the GGX lobe f with ``references.ggx.lobe_reference`` (D G2 / (4 n.v) composed
    from the public numpy pieces) and the model g with the library's ``model.eval``;
@@ -40,15 +42,19 @@ def naive_points(problem: LobeFitProblem, coords: dict[str, float], seed: int):
     """(view, alpha, dirs, weights) of the cell, built with the numpy array samplers."""
     v = view_direction(coords["cos_theta"])
     alpha = float(alpha_from_roughness(coords["roughness"]))
-    n_uniform = round(problem.samples * problem.defensive)
+    n_uniform = problem.uniform_count()
     n_vndf = problem.samples - n_uniform
+    drawn = 2 if problem.mirror else 1  # mirrored: half the points, then their mirror images
     s_vndf, s_uniform = _stream_seeds(seed, 2)
     dirs = np.concatenate(
         [
-            sample_vndf(v, alpha, sobol_points(n_vndf, 2, seed=s_vndf)),
-            uniform_sphere(sobol_points(n_uniform, 2, seed=s_uniform)),
+            sample_vndf(v, alpha, sobol_points(n_vndf // drawn, 2, seed=s_vndf)),
+            uniform_sphere(sobol_points(n_uniform // drawn, 2, seed=s_uniform)),
         ]
     )
+    if problem.mirror:
+        dirs = np.concatenate([dirs, dirs * [1.0, -1.0, 1.0]])
+    # every pdf evaluated at every direction (the naive way; the engine copies the mirrors')
     weights = 1.0 / (n_vndf * pdf_vndf(v, dirs, alpha) + n_uniform / (4.0 * np.pi))
     return v, alpha, dirs, weights
 

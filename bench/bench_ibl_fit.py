@@ -3,7 +3,8 @@ amplitude, 32768 directions) on 2 cores, each against the naive baseline
 (bench/_lobe_baseline.py) on a subset of its cells in the same run.
 
 The engine's fit: L-BFGS-B (bench_sg_sweep.ENGINE_OPTIONS) with exact gradients in scaled
-coordinates, from the guess and the neighbour's solution along cos_theta.
+coordinates, from the guess (refined on a 2048-direction subset first, COARSE_SAMPLES) and the
+neighbour's solution along cos_theta, on y-mirrored point sets folded in half.
 APPROXLAB_BENCH_GRID / _SUBSET shrink the run.
 """
 
@@ -27,6 +28,13 @@ def _sg_bench():
     return module
 
 
+#: The cold guess start is refined on the first 2048 directions of the cell's (mirrored) set and
+#: polished on all 32768 only where it can beat the continuation (LobeFitProblem.coarse_samples):
+#: 12 x 12, one process, CPU per cell: free 39.1 -> 26.5 ms, equal-energy 26.1 -> 20.9 ms
+#: (docs/ibl-fitting.md). The point sets are y-mirrored and folded (the LobeFitProblem default).
+COARSE_SAMPLES = 2048
+
+
 def main() -> dict:
     from threadpoolctl import threadpool_limits
 
@@ -45,6 +53,7 @@ def main() -> dict:
                 options=sg_bench.ENGINE_OPTIONS,
                 starts=StartPlan(guess=True, continuation=True),
                 max_nfev=2000,
+                coarse_samples=COARSE_SAMPLES,
             )
             for key, value in sg_bench.compare(problem, domain, count).items():
                 out[f"{amplitude}_{key}"] = value

@@ -56,6 +56,9 @@ def compare(problem: LobeFitProblem, domain: Domain, subset_size: int, seed: int
     out = {
         "cells": domain.size,
         "samples": problem.samples,
+        "mirrored_point_sets": problem.mirror,
+        "folded_model_evaluations": problem.mirror and bool(problem.model.plane_symmetric),
+        "coarse_samples": problem.coarse_samples,
         "wall_s": round(wall, 2),
         "cells_per_s": round(domain.size / wall, 2),
         "evals_per_s": round(int(table["nfev"].values.sum()) / wall, 1),

@@ -225,7 +225,7 @@ def test_mirrored_point_set_and_the_folded_fit_match_the_full_one():
     problem = LobeFitProblem(SphericalGaussian(in_plane=True), samples=2048, norm="relative-l2")
     points = problem.point_set(CELL, 5)
     h = points.size // 2
-    assert points.mirrored and points.size == 2048 and problem.uniform_count == 204
+    assert points.mirrored and points.size == 2048 and problem.uniform_count() == 204
     # The copies' f and w are the lobe's and the pdfs' own values at the mirror images (the
     # view is in the xz plane): to 1e-13 relative (a few ulp through D, G2 and the VNDF pdf).
     lobe = GGXLobe(CELL["roughness"], CELL["cos_theta"])
@@ -245,13 +245,41 @@ def test_mirrored_point_set_and_the_folded_fit_match_the_full_one():
 
 
 def test_mirror_option():
-    assert LobeFitProblem(SphericalGaussian(), samples=1000).uniform_count == 100
-    assert LobeFitProblem(SphericalGaussian(), samples=32768).uniform_count == 3276  # even
+    assert LobeFitProblem(SphericalGaussian(), samples=1000).uniform_count() == 100
+    assert LobeFitProblem(SphericalGaussian(), samples=32768).uniform_count() == 3276  # even
     plain = LobeFitProblem(SphericalGaussian(), samples=1001, mirror=False)
-    assert plain.uniform_count == 100 and not plain.point_set(CELL, 0).mirrored
+    assert plain.uniform_count() == 100 and not plain.point_set(CELL, 0).mirrored
     assert plain.config["mirror"] is False
     assert LobeFitProblem(SphericalGaussian()).config["mirror"] is True
     with pytest.raises(ApproxlabError, match="'samples' parameter of LobeFitProblem must be even"):
         LobeFitProblem(SphericalGaussian(), samples=1001)
     with pytest.raises(ApproxlabError, match="'mirror' parameter of LobeFitProblem must be True"):
         LobeFitProblem(SphericalGaussian(), mirror="yes")
+
+
+def test_coarse_cold_start_on_a_subset_reaches_the_full_fit():
+    kw = {"samples": 2048, "norm": "relative-l2", "starts": StartPlan(guess=True)}
+    full = LobeFitProblem(SphericalGaussian(in_plane=True), **kw)
+    coarse = LobeFitProblem(SphericalGaussian(in_plane=True), coarse_samples=256, **kw)
+    assert coarse.config["coarse_samples"] == 256
+    # The coarse set is a subset of the cell's set: the same seed gives Sobol prefixes.
+    small, big = coarse.point_set(CELL, 5, samples=256), coarse.point_set(CELL, 5)
+    rows = {tuple(d) for d in big.dirs}
+    assert all(tuple(d) in rows for d in small.dirs)
+    # Without a hint the guess is refined on the subset, then polished on the full set: the
+    # same minimum as the full-set fit (ftol 1e-13 on a value ~0.05: 1e-9 relative).
+    a, b = coarse.fit_cell(CELL, None, 5), full.fit_cell(CELL, None, 5)
+    assert a.fun == pytest.approx(b.fun, rel=1e-9)
+    np.testing.assert_allclose(a.x, b.x, rtol=1e-5)
+    # With a hint at the minimum the coarse guess cannot beat it and is not polished: the
+    # continuation wins, and the cell costs the hint's fit + the coarse fit + one check.
+    hinted = coarse.fit_cell(CELL, b.x, 5)
+    assert hinted.start == "continuation" and hinted.starts == ("guess", "continuation")
+    assert hinted.fun == pytest.approx(b.fun, rel=1e-9)
+
+
+def test_coarse_samples_errors():
+    with pytest.raises(ApproxlabError, match=r"'coarse_samples' .* must be 0 \(off\) or in"):
+        LobeFitProblem(SphericalGaussian(), samples=1024, coarse_samples=1024)
+    with pytest.raises(ApproxlabError, match=r"'coarse_samples' .* must be even"):
+        LobeFitProblem(SphericalGaussian(), samples=1024, coarse_samples=255)

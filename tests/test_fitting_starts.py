@@ -91,3 +91,37 @@ def test_plan_errors():
         StartPlan(guess=False).starts(DoubleWell(), PARAMS)
     with pytest.raises(ApproxlabError, match="must not be empty"):
         fit_from_starts(DoubleWell(), PARAMS, [], "lbfgsb")
+
+
+class _Wells(Objective):
+    """(x^2 - 1)^2 + tilt x: two basins, the one at x ~ -1 lower for tilt > 0."""
+
+    has_gradient = True
+
+    def __init__(self, tilt: float) -> None:
+        self.tilt, self.calls = tilt, 0
+
+    def value(self, x):
+        self.calls += 1
+        return float((x[0] ** 2 - 1.0) ** 2 + self.tilt * x[0])
+
+    def value_and_grad(self, x):
+        return self.value(x), np.array([4.0 * x[0] * (x[0] ** 2 - 1.0) + self.tilt])
+
+
+@pytest.mark.parametrize("guess, hint, polished", [(-0.8, 0.9, True), (0.8, -0.9, False)])
+def test_coarse_cold_starts_are_polished_only_where_they_can_win(guess, hint, polished):
+    full, coarse = _Wells(0.3), _Wells(0.31)  # the coarse estimate: a slightly other tilt
+    params = Parameters.from_values(("x",), [0.0], [(-2.0, 2.0)])
+    starts = [Start("guess", np.array([guess])), Start("continuation", np.array([hint]))]
+    best, results = fit_from_starts(full, params, starts, "lbfgsb", coarse=coarse)
+    # The lower basin (x ~ -1.04, value ~ -0.30) wins either way, on the full objective.
+    assert best.x[0] == pytest.approx(-1.0359, abs=1e-3) and best.fun == pytest.approx(
+        full.value(best.x)
+    )
+    assert best.start == ("guess" if polished else "continuation")
+    guess_result = results[0]
+    assert guess_result.fun == pytest.approx(full.value(guess_result.x))  # a full-set value
+    # The full objective ran for the continuation, the one check and (if polished) the polish.
+    assert best.nfev == sum(r.nfev for r in results) and coarse.calls > 0
+    assert full.calls == results[1].nfev + 1 + (guess_result.nfev - coarse.calls - 1) + 2

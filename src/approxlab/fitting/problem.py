@@ -84,6 +84,12 @@ class LobeFitProblem:
     symmetric antithetic one of the same size (the uniform count is rounded to an even number;
     ``samples`` must be even). Plane-symmetric models (``model.plane_symmetric``) are then fitted
     on the folded half (see ``LobeObjective``): the same objective at half the model evaluations.
+
+    ``coarse_samples=n`` (0: off) refines the cold starts (guess, scan) on the first n points of
+    the cell's point set (a subset: the same seed, see :meth:`point_set`) and polishes one on the
+    full set only where it can beat the continuation (``starts.fit_from_starts(coarse=...)``):
+    the cold start costs most of a cell's evaluations and usually ends in the continuation's
+    basin. The objective (norm, relative scale) is the full set's; the reported error too.
     """
 
     def __init__(
@@ -104,6 +110,7 @@ class LobeFitProblem:
         solve_for: str | None = None,
         scaling: str = "jacobian",
         mirror: bool = True,
+        coarse_samples: int = 0,
     ) -> None:
         self.model = model
         self.param_names = tuple(model.param_names)
@@ -133,6 +140,19 @@ class LobeFitProblem:
                 f"(half the directions and their mirror images); got {self.samples}."
             )
         self.mirror = mirror
+        self.coarse_samples = check_positive_int(
+            "coarse_samples", coarse_samples, owner="LobeFitProblem", minimum=0
+        )
+        if self.coarse_samples and not 16 <= self.coarse_samples < self.samples:
+            raise ApproxlabError(
+                f"The 'coarse_samples' parameter of LobeFitProblem must be 0 (off) or in "
+                f"[16, samples = {self.samples}); got {self.coarse_samples}."
+            )
+        if mirror and self.coarse_samples % 2:
+            raise ApproxlabError(
+                f"The 'coarse_samples' parameter of LobeFitProblem must be even with mirror=True; "
+                f"got {self.coarse_samples}."
+            )
 
     @property
     def config(self) -> dict[str, Any]:
@@ -156,6 +176,7 @@ class LobeFitProblem:
             "solve_for": self.solve_for,
             "scaling": self.scaling,
             "mirror": self.mirror,
+            "coarse_samples": self.coarse_samples,
         }
 
     def _cell(self, coords: Mapping[str, float]) -> tuple[float, float]:
@@ -167,23 +188,31 @@ class LobeFitProblem:
             )
         return float(coords["roughness"]), float(coords["cos_theta"])
 
-    def point_set(self, coords: Mapping[str, float], seed: int) -> PointSet:
+    def point_set(
+        self, coords: Mapping[str, float], seed: int, *, samples: int | None = None
+    ) -> PointSet:
         """The cell's fixed point set (VNDF + defensive uniform sphere, balance heuristic),
-        y-mirrored unless ``mirror`` is False."""
+        y-mirrored unless ``mirror`` is False; ``samples`` (default: the problem's) sizes it.
+
+        A smaller ``samples`` with the same seed is a subset of the full set: each strategy's
+        scrambled Sobol points are a prefix of the same sequence (``sphere.sobol_points``), with
+        the balance weights of the smaller counts."""
         roughness, mu = self._cell(coords)
         lobe = GGXLobe(roughness, mu, g2=self.g2)
-        strategies = [(lobe, self.samples - self.uniform_count)]
-        if self.uniform_count:
-            strategies.append((UniformSphere(), self.uniform_count))
+        samples = self.samples if samples is None else samples
+        n_uniform = self.uniform_count(samples)
+        strategies = [(lobe, samples - n_uniform)]
+        if n_uniform:
+            strategies.append((UniformSphere(), n_uniform))
         return PointSet.importance(lobe, strategies, seed=seed, mirror=self.mirror)
 
-    @property
-    def uniform_count(self) -> int:
-        """The defensive uniform directions per cell: samples x defensive, rounded to an even
-        count when mirroring (both strategies are then split into halves)."""
+    def uniform_count(self, samples: int | None = None) -> int:
+        """The defensive uniform directions of a ``samples``-point set: samples x defensive,
+        rounded to an even count when mirroring (both strategies are then split into halves)."""
+        samples = self.samples if samples is None else samples
         if self.mirror:
-            return 2 * round(self.samples * self.defensive / 2)
-        return round(self.samples * self.defensive)
+            return 2 * round(samples * self.defensive / 2)
+        return round(samples * self.defensive)
 
     def cell_model(self, albedo: float) -> Any:
         """The model for one cell: equal-energy models carry their cell's albedo (the point
@@ -194,10 +223,14 @@ class LobeFitProblem:
             return self.model.with_albedo(albedo)
         return self.model
 
-    def objective(self, coords: Mapping[str, float], seed: int) -> LobeObjective:
-        points = self.point_set(coords, seed)
+    def objective(
+        self, coords: Mapping[str, float], seed: int, *, samples: int | None = None, model=None
+    ) -> LobeObjective:
+        """The cell's objective on its point set (``samples``: a smaller subset, see
+        :meth:`point_set`; ``model``: the cell model to use, default bound to this set's albedo)."""
+        points = self.point_set(coords, seed, samples=samples)
         return LobeObjective(
-            self.cell_model(points.f1),
+            self.cell_model(points.f1) if model is None else model,
             points,
             norm=self.norm,
             closed_form=self.closed_form,
@@ -231,6 +264,10 @@ class LobeFitProblem:
             spent = 1  # the model Jacobian at the guess
         lower, upper = (np.array(b, dtype=np.float64) for b in zip(*bounds, strict=True))
         scaled = ScaledObjective(objective, scale, lower, upper)
+        coarse = None
+        if self.coarse_samples:  # the same cell model (albedo of the full set), fewer points
+            rough = self.objective(coords, seed, samples=self.coarse_samples, model=model)
+            coarse = ScaledObjective(rough, scale, lower, upper)
         internal = scale_parameters(parameters, scale)
         starts, scanned = self.starts.starts(
             scaled,
@@ -249,6 +286,7 @@ class LobeFitProblem:
             max_nfev=self.max_nfev,
             constraints=tuple(scale_constraint(c, scale) for c in constraints),
             extra_nfev=spent + scanned,
+            coarse=coarse,
         )
         best = replace(best, x=scaled.x(best.x))
         return CellResult.from_fit(

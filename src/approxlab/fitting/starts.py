@@ -131,27 +131,59 @@ def fit_from_starts(
     constraints: Sequence[EqualityConstraint] = (),
     callback: Callable[[np.ndarray, float], Any] | None = None,
     extra_nfev: int = 0,
+    coarse: Objective | None = None,
 ) -> tuple[FitResult, list[FitResult]]:
     """Run ``method`` from every start (``max_nfev`` per start; starts are clipped into the
     bounds) and return the best result, whose nfev/nit/njev are the totals over all starts plus
-    ``extra_nfev`` (e.g. the scan), and the individual results."""
+    ``extra_nfev`` (e.g. the scan), and the individual results.
+
+    ``coarse``: a cheaper estimate of the same objective (e.g. the same integral on a subset of
+    the point set). Cold starts (every start but the continuation) are then refined on it first,
+    the continuation on ``objective``; a coarse result is polished on ``objective`` only where it
+    can win: when there is no full result yet, or when its full value is already below the best
+    full result (each such check costs one evaluation, counted). The lowest full value still wins.
+    What is given up: a cold start whose coarse minimum is in another basin lying within the
+    polish gain (the quadratic MC shift of the minimizer, ~1e-6 relative) of the best.
+    """
     if not starts:
         raise ApproxlabError("The 'starts' parameter of fit_from_starts must not be empty.")
     seeds = np.random.SeedSequence(seed).generate_state(len(starts))
-    results = []
+
+    def run(target: Objective, x: np.ndarray, s: int, label: str) -> FitResult:
+        return minimize(
+            target,
+            parameters.with_values(x, clip=True),
+            method,
+            options=options,
+            seed=s,
+            max_nfev=max_nfev,
+            constraints=constraints,
+            callback=callback,
+            start=label,
+        )
+
+    pending = []  # (position, coarse result) of the cold starts, when coarse
+    results: list[FitResult | None] = []
     for start, s in zip(starts, seeds, strict=True):
-        results.append(
-            minimize(
-                objective,
-                parameters.with_values(start.x, clip=True),
-                method,
-                options=options,
-                seed=int(s),
-                max_nfev=max_nfev,
-                constraints=constraints,
-                callback=callback,
-                start=start.label,
-            )
+        if coarse is not None and start.label != "continuation":
+            pending.append((len(results), run(coarse, start.x, int(s), start.label)))
+            results.append(None)
+        else:
+            results.append(run(objective, start.x, int(s), start.label))
+    for position, rough in pending:
+        done = [r.fun for r in results if r is not None]
+        checked = 0
+        if done:
+            value, checked = float(objective.value(rough.x)), 1
+            if not value < min(done):
+                results[position] = replace(rough, fun=value, nfev=rough.nfev + 1)
+                continue
+        polish = run(objective, rough.x, int(seeds[position]), rough.start)
+        results[position] = replace(
+            polish,
+            nfev=polish.nfev + rough.nfev + checked,
+            njev=polish.njev + rough.njev,
+            nit=polish.nit + rough.nit,
         )
     best = min(results, key=lambda r: r.fun)  # min keeps the first of equal values
     total = replace(
