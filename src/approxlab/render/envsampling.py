@@ -72,11 +72,14 @@ class EnvSampler:
         self.texel_records = np.empty((h, w, 4), np.float32)
         self.texel_records[..., :3] = env.pixels
         self.texel_records[..., 3] = self.texel_pdf
-        #: Guide tables of the two inversions (H / 2 and W / 8 cells rounded up to powers of
-        #: two): (G + 1,) and (H, G + 1) int32, see :func:`guide_table`.
-        self.row_guide = guide_table(self.row_cdf, _pow2_at_least(max(1, h // 2)))
+        #: Guide tables of the two inversions (2 H and W / 2 cells rounded up to powers of
+        #: two): (G + 1,) and (H, G + 1) int32, see :func:`guide_table`. Fine enough that most
+        #: searches end in the guide's range of one or two bins (the kernel's search was half
+        #: branch mispredictions with W / 8), small enough (1 MB for a 1024 x 512 map) to stay
+        #: in cache beside the CDFs.
+        self.row_guide = guide_table(self.row_cdf, _pow2_at_least(2 * h))
         self.col_guide = np.stack(
-            [guide_table(c, _pow2_at_least(max(1, w // 8))) for c in self.col_cdf]
+            [guide_table(c, _pow2_at_least(max(1, w // 2))) for c in self.col_cdf]
         )
 
     def sample(self, u: Any) -> np.ndarray:

@@ -51,7 +51,10 @@ from dataclasses import dataclass, field
 from functools import cache
 
 import numpy as np
-from numba import njit, parallel_chunksize, prange
+from llvmlite import ir
+from numba import njit, parallel_chunksize, prange, types
+from numba.core import cgutils
+from numba.extending import intrinsic
 from scipy.stats import qmc
 
 from ..errors import ApproxlabError, check_choice, check_positive_int
@@ -408,23 +411,56 @@ def _heuristic(p_this, p_other, code):  # pragma: no cover - compiled
     return a / (a + b)
 
 
+@intrinsic
+def _prefetch(typingctx, arr, flat):  # pragma: no cover - compiled
+    """A cache hint for element ``flat`` of a C-contiguous array (llvm.prefetch: read, keep in
+    all levels). It never faults, so an index past the end is harmless."""
+    if not isinstance(arr, types.Array) or not isinstance(flat, types.Integer):
+        return None
+
+    def codegen(context, builder, signature, args):
+        data = context.make_array(signature.args[0])(context, builder, args[0]).data
+        i8p, i32 = ir.IntType(8).as_pointer(), ir.IntType(32)
+        fnty = ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32])
+        fn = cgutils.get_or_insert_function(builder.module, fnty, "llvm.prefetch.p0")
+        ptr = builder.bitcast(builder.gep(data, [args[1]]), i8p)
+        builder.call(fn, [ptr, i32(0), i32(3), i32(1)])
+        return context.get_dummy_value()
+
+    return types.void(arr, flat), codegen
+
+
 @njit(cache=True, inline="always")
-def _add_lookup(buf, t, rec, i, j, u, v, weight, vdoth, use_f0, f0r, f0g, f0b):  # pragma: no cover
-    """Adds weight L(u, v) (x Schlick's F(v.h) per channel) to rows _Y of sample t; L is
-    EnvMap.lookup from the texel records: bilinear between texel centres, periodic in u,
-    clamped in v. (i, j) is the texel the weight's p_e came from (the record's channel 3)."""
-    h, w = rec.shape[0], rec.shape[1]
+def _taps(u, v, h, w):  # pragma: no cover - compiled
+    """EnvMap.lookup's bilinear taps at (u, v): rows i0, i1, columns j0, j1 and the fractions
+    (fx, fy); between texel centres, periodic in u, clamped in v."""
     x = u * w - 0.5
     y = min(max(v * h - 0.5, 0.0), h - 1.0)
     x0 = np.floor(x)
     y0 = min(np.floor(y), max(h - 2, 0))
-    fx, fy = x - x0, y - y0
     i0 = int(y0)
-    i1 = min(i0 + 1, h - 1)
     j0 = int(x0)
     j0 = j0 + w if j0 < 0 else j0  # x >= -0.5, so x0 >= -1
     j1 = j0 + 1
-    j1 = 0 if j1 >= w else j1
+    return i0, min(i0 + 1, h - 1), j0, 0 if j1 >= w else j1, x - x0, y - y0
+
+
+@njit(cache=True, error_model="numpy")
+def _prefetch_stage(buf, n, rec, u_row, v_row):  # pragma: no cover - compiled
+    """Cache hints for the texel records that the lookups of rows (u_row, v_row) will read,
+    issued a stage ahead so that their misses overlap with other work."""
+    h, w = rec.shape[0], rec.shape[1]
+    for t in range(min(n, _BATCH)):
+        i0, i1, j0, _, _, _ = _taps(buf[u_row * _BATCH + t], buf[v_row * _BATCH + t], h, w)
+        _prefetch(rec, (i0 * w + j0) * 4)
+        _prefetch(rec, (i1 * w + j0) * 4)
+
+
+@njit(cache=True, inline="always")
+def _add_lookup(buf, t, rec, u, v, weight, vdoth, use_f0, f0r, f0g, f0b):  # pragma: no cover
+    """Adds weight L(u, v) (x Schlick's F(v.h) per channel) to rows _Y of sample t; L is
+    EnvMap.lookup from the texel records' RGB (_taps)."""
+    i0, i1, j0, j1, fx, fy = _taps(u, v, rec.shape[0], rec.shape[1])
     w00, w01 = (1.0 - fx) * (1.0 - fy), fx * (1.0 - fy)
     w10, w11 = (1.0 - fx) * fy, fx * fy
     rgb = (
@@ -460,16 +496,16 @@ def _shade_stage(buf, n, rec, bsdf, heuristic, use_f0, f0r, f0g, f0b):  # pragma
             ratio = buf[_B_RATIO * _BATCH + t]
             hw = _heuristic(buf[_B_PDF * _BATCH + t], np.float64(rec[i, j, 3]), heuristic)
             weight = hw * ratio if ratio > 0.0 else 0.0
-            _add_lookup(buf, t, rec, i, j, u, v, weight, buf[_B_VH * _BATCH + t], use_f0,
-                        f0r, f0g, f0b)  # fmt: skip
+            _add_lookup(buf, t, rec, u, v, weight, buf[_B_VH * _BATCH + t], use_f0, f0r, f0g,
+                        f0b)  # fmt: skip
     else:
         for t in range(min(n, _BATCH)):
             i, j = int(buf[_E_ROW * _BATCH + t]), int(buf[_E_COL * _BATCH + t])
             ratio = buf[_E_RATIO * _BATCH + t]
             hw = _heuristic(np.float64(rec[i, j, 3]), buf[_E_PDF * _BATCH + t], heuristic)
             weight = hw * ratio if ratio > 0.0 else 0.0
-            _add_lookup(buf, t, rec, i, j, buf[_E_U * _BATCH + t], buf[_E_V * _BATCH + t],
-                        weight, buf[_E_VH * _BATCH + t], use_f0, f0r, f0g, f0b)  # fmt: skip
+            _add_lookup(buf, t, rec, buf[_E_U * _BATCH + t], buf[_E_V * _BATCH + t], weight,
+                        buf[_E_VH * _BATCH + t], use_f0, f0r, f0g, f0b)  # fmt: skip
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
@@ -495,11 +531,14 @@ def _reference_kernel(
             buf[_Y * _BATCH :] = 0.0
             _uniform_stage(points, k0, n, pixels[p], seed, seeds, sampler, buf)
             _bsdf_stage(buf, n, R, vx, vy, vz, alpha, a2, qv, separable)
-            _shade_stage(buf, n, rec, True, heuristic, use_f0, f0[0], f0[1], f0[2])
+            _prefetch_stage(buf, n, rec, _B_U, _B_V)
             if heuristic != 0:
                 _emitter_search(buf, n, row_cdf, col_cdf, row_guide, col_guide, cos_edges,
                                 texel_pdf)  # fmt: skip
                 _emitter_stage(buf, n, R, vx, vy, vz, a2, qv, separable)
+                _prefetch_stage(buf, n, rec, _E_U, _E_V)
+            _shade_stage(buf, n, rec, True, heuristic, use_f0, f0[0], f0[1], f0[2])
+            if heuristic != 0:
                 _shade_stage(buf, n, rec, False, heuristic, use_f0, f0[0], f0[1], f0[2])
             for c in range(3):
                 for t in range(min(n, _BATCH)):
