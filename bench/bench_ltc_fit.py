@@ -4,7 +4,11 @@ Figures: wall time of each full table (the published procedure's target is < 15 
 authors' C++ fitter takes 76.7 s on one core of a comparable machine, measured once, not here),
 the per-evaluation cost of the fused numba objective against the plain numpy reference path
 measured in this run (the baseline), and the quality figures of docs/ltc.md: agreement with the
-published table and the independent L3 comparison.
+published table, the independent L3 comparison (mean error, "no worse than the published table"
+in what fraction of cells, each table with its own magnitude) and each magnitude's energy against
+an accurate albedo. The speed target's own choice is ``fast-l3`` (and ``fast``, its
+energy-preserving twin): the published procedure, ``fast`` and ``fast-l3`` are timed in turn,
+REPEATS times, after one warm-up, so that all three see the same load.
 """
 
 from __future__ import annotations
@@ -18,6 +22,9 @@ from approxlab.cases import ltc_kernels as K
 
 CPP_SECONDS = 76.7  # the authors' fitter, one core (shared/reference/ltc_ggx/README.md)
 TARGET_SECONDS = 15.0
+REPEATS = 2
+TIMED = ("published", "fast", "fast-l3")
+INDEPENDENT_SAMPLES = 16384  # per proposal, as docs/ltc.md's tables
 
 
 def _eval_rates() -> dict[str, float]:
@@ -43,59 +50,179 @@ def _eval_rates() -> dict[str, float]:
     return {"eval_us_numba": numba_s * 1e6, "eval_us_numpy": numpy_s * 1e6}
 
 
+def _quads(rng: np.random.Generator, count: int) -> list[np.ndarray]:
+    # Squares facing the origin at unit distance, centres uniform over the upper hemisphere,
+    # half-sizes 0.05 (small light) to 2 (most of the hemisphere); front as models.ltc expects.
+    out = []
+    for _ in range(count):
+        z, phi = rng.uniform(0.0, 1.0), rng.uniform(0.0, 2.0 * np.pi)
+        c = np.array([np.sqrt(1 - z * z) * np.cos(phi), np.sqrt(1 - z * z) * np.sin(phi), z])
+        e1 = np.cross([0.3, 0.5, 0.8], c)
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(c, e1)
+        s = rng.choice([0.05, 0.2, 0.6, 2.0])
+        out.append(np.array([c - s * (e1 + e2), c + s * (e1 - e2), c + s * (e1 + e2),
+                             c + s * (e2 - e1)]))  # fmt: skip
+    return out
+
+
+def _hits(quad: np.ndarray, d: np.ndarray) -> np.ndarray:
+    p0, e1, e3 = quad[0], quad[1] - quad[0], quad[3] - quad[0]
+    normal = np.cross(e1, e3)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.dot(p0, normal) / (d @ normal)
+    x = d * t[:, None] - p0
+    gram = np.array([[e1 @ e1, e1 @ e3], [e1 @ e3, e3 @ e3]])
+    st = np.linalg.solve(gram, np.stack([x @ e1, x @ e3]))
+    return (t > 0) & np.all((st >= 0) & (st <= 1), axis=0)
+
+
+def _shading(table, magnitudes: dict[str, np.ndarray]) -> dict[str, float]:
+    """Quad lights: magnitude * form factor of M^-1 P for one table's shapes and several
+    magnitudes, against a 2^16-sample VNDF Monte Carlo integral of the GGX lobe over the quad
+    (110 cells, r >= 4/63, 12 quads each); absolute error, and its share of the truth where the
+    truth exceeds 0.01."""
+    from approxlab.models.ltc import LTC
+    from approxlab.references.ggx import ALPHA_MIN, lobe
+    from approxlab.references.sampling import vndf_directions, vndf_pdf
+    from approxlab.sphere import sobol_points
+
+    rng = np.random.default_rng(7)
+    u = sobol_points(1 << 16, 2, seed=3)
+    mus = C.ltc_domain()["cos_theta"].values
+    errs = {k: [] for k in magnitudes}
+    truth = []
+    for a in range(4, 64, 6):
+        for t in [*range(0, 64, 7), 63]:
+            v, alpha = C.cell_view(a / 63, float(mus[t]))
+            alpha = max(alpha, ALPHA_MIN)
+            d = vndf_directions(v, alpha, u)
+            p = vndf_pdf(v, d, alpha)
+            w = np.where(p > 0, lobe(v, d, alpha) / np.where(p > 0, p, 1.0), 0.0)
+            x = [float(table[k].values[a, t]) for k in C.CELL_OUTPUTS[:5]]
+            model = LTC([x[3], 0.0, x[4]], magnitude=1.0)
+            for quad in _quads(rng, 12):
+                mc = float(np.mean(w * _hits(quad, d)))
+                ff = model.polygon_integral(x[:3], quad)
+                truth.append(mc)
+                for k, m in magnitudes.items():
+                    errs[k].append(abs(m[a, t] * ff - mc))
+    truth_a = np.array(truth)
+    big = truth_a > 0.01
+    out = {}
+    for k, e in errs.items():
+        e = np.array(e)
+        out[f"shading_{k}_abs_err_mean"] = _g(e.mean(), 4)
+        out[f"shading_{k}_abs_err_median"] = _g(float(np.median(e)), 4)
+        out[f"shading_{k}_rel_err_median"] = _g(float(np.median(e[big] / truth_a[big])), 4)
+        out[f"shading_{k}_rel_err_mean"] = _g(float(np.mean(e[big] / truth_a[big])), 4)
+    return out
+
+
+def _load() -> float:
+    with open("/proc/loadavg") as f:
+        return float(f.read().split()[0])
+
+
+def _g(x: float, digits: int = 5) -> float:
+    return float(f"{x:.{digits}g}")
+
+
 def main() -> dict:
-    out: dict[str, float | str] = {}
+    out: dict[str, float | str] = {"loadavg_1min_start": _load()}
     rates = _eval_rates()
     out.update({k: round(v, 2) for k, v in rates.items()})
     out["numpy_over_numba_eval"] = round(rates["eval_us_numpy"] / rates["eval_us_numba"], 1)
 
     published = C.load_published()
-    tables = {}
-    for name in ("published", "approxlab"):
-        t0 = time.perf_counter()
-        tables[name] = C.fit_table(C.VARIANTS[name], workers=2)
-        wall = time.perf_counter() - t0
-        out[f"{name}_wall_s"] = round(wall, 2)
+    C.fit_table(C.PUBLISHED, size=4, workers=1)  # warm-up: numba's cache into this process
+    tables, walls = {}, {name: [] for name in TIMED}
+    for _ in range(REPEATS):
+        for name in TIMED:
+            t0 = time.perf_counter()
+            tables[name] = C.fit_table(C.VARIANTS[name], workers=2)
+            walls[name].append(time.perf_counter() - t0)
+    t0 = time.perf_counter()
+    tables["approxlab"] = C.fit_table(C.VARIANTS["approxlab"], workers=2)
+    walls["approxlab"] = [time.perf_counter() - t0]
+    for name, w in walls.items():
+        out[f"{name}_wall_s"] = round(min(w), 2)  # the least disturbed run
+        out[f"{name}_wall_s_all"] = str([round(x, 2) for x in w])
         out[f"{name}_nfev_per_cell"] = round(float(tables[name]["nfev"].mean()), 1)
-        out[f"{name}_ms_per_cell_2_workers"] = round(1e3 * wall / tables[name]["nfev"].size, 3)
+    out["loadavg_1min_after_timing"] = _load()
     out["published_wall_over_target"] = round(out["published_wall_s"] / TARGET_SECONDS, 3)
     out["cpp_over_published_wall"] = round(CPP_SECONDS / out["published_wall_s"], 2)
     out["cpp_over_approxlab_wall"] = round(CPP_SECONDS / out["approxlab_wall_s"], 2)
-    out["approxlab_over_published_wall"] = round(
-        out["approxlab_wall_s"] / out["published_wall_s"], 2
+    for name in ("fast", "fast-l3", "approxlab"):
+        out[f"{name}_over_published_wall"] = round(
+            out[f"{name}_wall_s"] / out["published_wall_s"], 3
+        )
+    # approxlab-l3 is a post-step on approxlab's shapes (the magnitude does not change the fit;
+    # tests/test_cases_ltc.py checks l3_magnitudes against the variant's own fit).
+    t0 = time.perf_counter()
+    tables["approxlab-l3"] = tables["approxlab"].assign(
+        magnitude=(("roughness", "cos_theta"), C.l3_magnitudes(tables["approxlab"], 96))
     )
+    out["approxlab-l3_post_step_s"] = round(time.perf_counter() - t0, 2)
 
     cmp = C.compare_matrices(tables["published"]["M"].values, published["M"].values)
-    out["reproduction_rel_diff_median"] = float(f"{cmp['median']:.3g}")
-    out["reproduction_rel_diff_p95"] = float(f"{cmp['p95']:.3g}")
+    out["reproduction_rel_diff_median"] = _g(cmp["median"], 3)
+    out["reproduction_rel_diff_p95"] = _g(cmp["p95"], 3)
     out["reproduction_worst_cells"] = str(cmp["worst"][:5])
     diff = np.abs(tables["published"]["magnitude"].values - published["magnitude"].values)
-    out["magnitude_max_abs_diff"] = float(f"{diff.max():.3g}")
+    out["magnitude_max_abs_diff"] = _g(diff.max(), 3)
 
+    judged = ("published", "fast", "fast-l3", "approxlab", "approxlab-l3")
     errors = C.independent_errors(
-        [
-            (published["M"].values, published["magnitude"].values),
-            (tables["published"]["M"].values, tables["published"]["magnitude"].values),
-            (tables["approxlab"]["M"].values, tables["approxlab"]["magnitude"].values),
-        ],
-        samples=4096,
+        [(published["M"].values, published["magnitude"].values)]
+        + [(tables[n]["M"].values, tables[n]["magnitude"].values) for n in judged],
+        samples=INDEPENDENT_SAMPLES,
     )
     rel = errors["relative"]
-    out["rel_l3_mean_published_table"] = float(f"{rel[0].mean():.5g}")
-    out["rel_l3_mean_published_procedure"] = float(f"{rel[1].mean():.5g}")
-    out["rel_l3_mean_approxlab"] = float(f"{rel[2].mean():.5g}")
-    out["approxlab_no_worse_fraction"] = float(f"{C.no_worse(errors, 2).mean():.4f}")
-    out["procedure_no_worse_fraction"] = float(f"{C.no_worse(errors, 1).mean():.4f}")
-    # The fitted shapes alone: every table judged with approxlab's (96^2) magnitude.
+    out["rel_l3_mean_published_table"] = _g(rel[0].mean())
+    for k, name in enumerate(judged, 1):
+        label = "published_procedure" if name == "published" else name
+        out[f"rel_l3_mean_{label}"] = _g(rel[k].mean())
+        out[f"rel_l3_median_{label}"] = _g(float(np.median(rel[k])))
+        out[f"{label}_no_worse_fraction"] = _g(C.no_worse(errors, k).mean(), 4)
+        out[f"{label}_strictly_lower_fraction"] = _g((errors["l3"][k] < errors["l3"][0]).mean(), 4)
+    # The fitted shapes alone: the published table and approxlab judged with approxlab's (96^2)
+    # magnitude.
     mag = tables["approxlab"]["magnitude"].values
     common = C.independent_errors(
-        [(published["M"].values, mag), (tables["approxlab"]["M"].values, mag)], samples=4096
+        [(published["M"].values, mag), (tables["approxlab"]["M"].values, mag)],
+        samples=INDEPENDENT_SAMPLES,
     )
-    out["common_magnitude_rel_l3_mean_published"] = float(f"{common['relative'][0].mean():.5g}")
-    out["common_magnitude_rel_l3_mean_approxlab"] = float(f"{common['relative'][1].mean():.5g}")
-    out["common_magnitude_approxlab_no_worse_fraction"] = float(
-        f"{C.no_worse(common, 1).mean():.4f}"
+    out["common_magnitude_rel_l3_mean_published"] = _g(common["relative"][0].mean())
+    out["common_magnitude_rel_l3_mean_approxlab"] = _g(common["relative"][1].mean())
+    out["common_magnitude_approxlab_no_worse_fraction"] = _g(C.no_worse(common, 1).mean(), 4)
+
+    # Energy: each magnitude against the white-furnace integral (VNDF reference, 2^14 per cell).
+    albedo = C.albedo_table()
+    energy = {"published_table": published["magnitude"].values}
+    energy.update({n: tables[n]["magnitude"].values for n in judged})
+    for name, m in energy.items():
+        d = m / albedo - 1.0
+        out[f"energy_{name}_rel_diff_median"] = _g(float(np.median(np.abs(d))), 3)
+        out[f"energy_{name}_rel_diff_p95"] = _g(float(np.percentile(np.abs(d), 95)), 3)
+        out[f"energy_{name}_rel_diff_max"] = _g(float(np.abs(d).max()), 3)
+        out[f"energy_{name}_rel_diff_mean_signed"] = _g(float(d.mean()), 3)
+    out["fast_l3_same_shapes_as_fast"] = bool(
+        np.array_equal(tables["fast"]["M"].values, tables["fast-l3"]["M"].values)
     )
+    # Shading: fast's shapes (fast-l3's too) with their 32^2 albedo estimate, the accurate
+    # albedo and the L3-optimal magnitude.
+    out.update(
+        _shading(
+            tables["fast"],
+            {
+                "albedo_32": tables["fast"]["magnitude"].values,
+                "accurate_albedo": albedo,
+                "l3": tables["fast-l3"]["magnitude"].values,
+            },
+        )
+    )
+    out["loadavg_1min_end"] = _load()
     return out
 
 

@@ -137,6 +137,17 @@ def test_approxlab_choices_beat_the_published_procedure_on_a_coarse_grid():
     )
     assert errors["relative"][1].mean() < errors["relative"][0].mean()
     assert np.mean(C.no_worse(errors, 1)) >= 0.95
+    # Each table with its own magnitude: the L3-optimal magnitude of the published procedure's
+    # own shapes (published-l3) is no worse in >= 95% of cells (measured: all 64 here, 99.7% of
+    # the 64^2 table) and lowers the mean.
+    l3 = published_fit.assign(
+        magnitude=(("roughness", "cos_theta"), C.l3_magnitudes(published_fit, 32))
+    )
+    own = C.independent_errors(
+        [(t["M"].values, t["magnitude"].values) for t in (published_fit, l3)], samples=4096
+    )
+    assert own["relative"][1].mean() < own["relative"][0].mean()
+    assert np.mean(C.no_worse(own, 1)) >= 0.95
 
 
 def hits_quad(quad: np.ndarray, d: np.ndarray) -> np.ndarray:
@@ -306,3 +317,17 @@ def test_albedo_table_matches_quadrature_and_the_mirror_limit():
         # agree to 5e-8 at these cells, theta_v = 1.57 included): the QMC estimate's error,
         # measured at most 2.3e-5 here, is inside 1e-4.
         assert table[i, t] == pytest.approx(hemisphere_integral(v, alpha), rel=1e-4), (i, t)
+
+
+@pytest.mark.parametrize(("name", "side"), [("published-l3", 32), ("approxlab-l3", 96)])
+def test_l3_magnitudes_of_a_table_reproduce_the_variants_fit(name, side):
+    # l3_magnitude is a post-step (the shapes do not depend on it), so applying l3_magnitudes
+    # to the albedo variant's table reproduces the l3 variant's magnitudes; the matrices are
+    # rebuilt from the outputs in numpy (matrices_of) and in numba (the fit): rounding only.
+    albedo_name = name.removesuffix("-l3")
+    albedo = C.fit_table(C.VARIANTS[albedo_name], size=4, workers=1)
+    l3 = C.fit_table(C.VARIANTS[name], size=4, workers=1)
+    np.testing.assert_array_equal(l3["M"].values, albedo["M"].values)
+    got = C.l3_magnitudes(albedo, side)
+    np.testing.assert_allclose(got, l3["magnitude"].values, rtol=1e-10)
+    assert np.all(l3["fun"].values <= albedo["fun"].values)

@@ -157,6 +157,10 @@ VARIANTS: dict[str, LTCSettings] = {
     "polish": replace(PUBLISHED, polish_samples=96),
     "approxlab": replace(PUBLISHED, multistart=True, best_point=True, polish_samples=96),
     "published-l3": replace(PUBLISHED, magnitude="l3"),
+    # A start simplex 10x smaller (the continuation's start is one cell away): fewer
+    # evaluations and a lower error on 16^2 to 64^2 grids (docs/ltc.md).
+    "fast": replace(PUBLISHED, step=0.005),
+    "fast-l3": replace(PUBLISHED, step=0.005, magnitude="l3"),
     "approxlab-l3": replace(
         PUBLISHED, multistart=True, best_point=True, polish_samples=96, magnitude="l3"
     ),
@@ -233,9 +237,9 @@ class LTCCellProblem:
             out = self._fit_from(v, alpha, start, iso)
             nfev += int(out[7])
             nit += int(out[8])
-            if best is None or out[5] < best[1][5]:
+            if best is None or out[10] < best[1][10]:
                 best = (name, out)
-        name, (x, _m, mag, fres, avg, l3, l1, _ne, _ni, conv) = best
+        name, (x, _m, mag, fres, avg, l3, l1, _ne, _ni, conv, _l3_shape) = best
         vec = np.array([x[0], x[1], x[2], avg[0], avg[2], mag, fres])
         if iso:
             vec[3], vec[4] = 0.0, 1.0
@@ -457,6 +461,30 @@ def independent_errors(
         ref3[index] = r
     relative = np.cbrt(l3 / np.where(ref3 > 0, ref3, 1.0))
     return {"l3": l3, "relative": relative, "se_diff": se}
+
+
+def l3_magnitudes(
+    table: xr.Dataset, samples: int = 96, *, domain: Domain | None = None
+) -> np.ndarray:
+    """The L3-optimal magnitude of every cell's fitted shape (``table['M']``), on the sample sets
+    a fit with ``samples`` per side ends with: the reference's samples^2 stratified samples and
+    samples^2 LTC samples drawn at M (ltc_kernels.l3_magnitude_of). For a table fitted with
+    ``magnitude='l3'`` and final-stage size ``samples`` it reproduces the table's magnitudes;
+    for any other table it is that variant's magnitude without refitting the shapes (which
+    ``magnitude`` does not change)."""
+    samples = check_positive_int("samples", samples, owner="l3_magnitudes", minimum=2)
+    m = np.asarray(table["M"].values, dtype=np.float64)
+    domain = ltc_domain(m.shape[0]) if domain is None else domain
+    u = uniforms(samples)
+    base = cosine_directions(u)
+    out = np.empty(domain.shape)
+    for index, coords in domain.cells():
+        v, alpha = cell_view(coords["roughness"], coords["cos_theta"])
+        bdirs, bf, bpdf = K.brdf_samples(v[0], v[2], alpha, u)
+        albedo = K.average_terms(v[0], v[2], bdirs, bf, bpdf)[0]
+        cell_m = np.ascontiguousarray(m[index])
+        out[index] = K.l3_magnitude_of(cell_m, base, bdirs, bf, bpdf, v[0], v[2], alpha, albedo)
+    return out
 
 
 def albedo_table(samples: int = 1 << 14, *, domain: Domain | None = None) -> np.ndarray:

@@ -438,8 +438,8 @@ def fit_cell(
     (the albedo estimate) by the L3-optimal magnitude of the fitted shape on the final stage's
     sample sets (:func:`l3_magnitude_of`) and scale the Fresnel average by the same factor, so
     that the lobe for every f0 is the same multiple of the albedo-normalized one.
-    Returns (x, M, magnitude, fresnel, average_dir, l3, l1, nfev, nit, converged), the errors
-    estimated with the final stage's sample sets."""
+    Returns (x, M, magnitude, fresnel, average_dir, l3, l1, nfev, nit, converged, l3_shape),
+    the errors estimated with the final stage's sample sets (l3_shape: with the albedo)."""
     bdirs, bf, bpdf = brdf_samples(vx, vz, alpha, u_ref)
     magnitude, fresnel, avg = average_terms(vx, vz, bdirs, bf, bpdf)
     zx, zz = (0.0, 1.0) if identity_frame else (avg[0], avg[2])
@@ -481,6 +481,9 @@ def fit_cell(
         if after <= before:
             x, converged = xp, conv_p
     m = _matrix_of(x, iso, zx, zz)
+    # The error the shape was fitted to (albedo magnitude): what a choice between fits compares,
+    # so that ``l3_mag`` changes only the magnitude, never which fit is kept.
+    l3_shape = error_resampled(m, magnitude, base, bdirs, bf, bpdf, vx, vz, alpha, 3)
     if l3_mag:
         albedo = magnitude
         magnitude = l3_magnitude_of(m, base, bdirs, bf, bpdf, vx, vz, alpha, albedo)
@@ -489,7 +492,7 @@ def fit_cell(
         nfev += 1  # the fixed point set costs one evaluation of the re-sampled objective
     l3 = error_resampled(m, magnitude, base, bdirs, bf, bpdf, vx, vz, alpha, 3)
     l1 = error_resampled(m, magnitude, base, bdirs, bf, bpdf, vx, vz, alpha, 1)
-    return x, m, magnitude, fresnel, avg, l3, l1, nfev, nit, converged
+    return x, m, magnitude, fresnel, avg, l3, l1, nfev, nit, converged, l3_shape
 
 
 @njit(cache=True)
