@@ -353,19 +353,38 @@ def _emitter_search(buf, n, row_cdf, col_cdf, row_guide, col_guide, cos_edges,
     h, w = row_cdf.shape[0] - 1, texel_pdf.shape[1]
     rcells = row_guide.shape[0] - 1
     ccells = col_guide.shape[0] // h - 1
+    # Four passes over the block, each issuing a cache hint for what the next one reads (the
+    # row's column guide, the column CDF's range, the texel's pdf), so that the misses of a
+    # block overlap instead of stalling one sample's chain of dependent loads at a time.
     for t in range(min(n, _BATCH)):
         u2 = buf[(_U + 2) * _BATCH + t]
-        u3 = buf[(_U + 3) * _BATCH + t]
         i = _guided_at(row_cdf, 0, row_guide, 0, rcells, h, u2)
         t0 = _remainder(u2, row_cdf[i], row_cdf[i + 1])
-        base = i * (w + 1)
-        j = _guided_at(col_cdf, base, col_guide, i * (ccells + 1), ccells, w, u3)
-        t1 = _remainder(u3, col_cdf[base + j], col_cdf[base + j + 1])
         buf[_E_CT * _BATCH + t] = cos_edges[i] + t0 * (cos_edges[i + 1] - cos_edges[i])
-        buf[_E_U * _BATCH + t] = (j + t1) / w
-        buf[_E_PE * _BATCH + t] = texel_pdf[i, j]
         buf[_E_ROW * _BATCH + t] = i
+        g = i * (ccells + 1) + int(buf[(_U + 3) * _BATCH + t] * ccells)
+        buf[_E_COL * _BATCH + t] = g
+        _prefetch(col_guide, g)
+    for t in range(min(n, _BATCH)):
+        base = int(buf[_E_ROW * _BATCH + t]) * (w + 1)
+        g = int(buf[_E_COL * _BATCH + t])
+        lo, hi = base + col_guide[g], min(base + col_guide[g + 1] + 1, base + w)
+        buf[_E_COL * _BATCH + t] = lo
+        buf[_E_V * _BATCH + t] = hi  # row _E_V is scratch until _emitter_stage
+        _prefetch(col_cdf, lo)
+        _prefetch(col_cdf, hi)
+    for t in range(min(n, _BATCH)):
+        u3 = buf[(_U + 3) * _BATCH + t]
+        i = int(buf[_E_ROW * _BATCH + t])
+        k = _search(col_cdf, int(buf[_E_COL * _BATCH + t]), int(buf[_E_V * _BATCH + t]), u3)
+        t1 = _remainder(u3, col_cdf[k], col_cdf[k + 1])
+        j = k - i * (w + 1)
+        buf[_E_U * _BATCH + t] = (j + t1) / w
         buf[_E_COL * _BATCH + t] = j
+        _prefetch(texel_pdf, i * w + j)
+    for t in range(min(n, _BATCH)):
+        i, j = int(buf[_E_ROW * _BATCH + t]), int(buf[_E_COL * _BATCH + t])
+        buf[_E_PE * _BATCH + t] = texel_pdf[i, j]
 
 
 @njit(cache=True, error_model="numpy")
@@ -451,61 +470,62 @@ def _prefetch_stage(buf, n, rec, u_row, v_row):  # pragma: no cover - compiled
     issued a stage ahead so that their misses overlap with other work."""
     h, w = rec.shape[0], rec.shape[1]
     for t in range(min(n, _BATCH)):
-        i0, i1, j0, _, _, _ = _taps(buf[u_row * _BATCH + t], buf[v_row * _BATCH + t], h, w)
+        i0, i1, j0, j1, _, _ = _taps(buf[u_row * _BATCH + t], buf[v_row * _BATCH + t], h, w)
         _prefetch(rec, (i0 * w + j0) * 4)
         _prefetch(rec, (i1 * w + j0) * 4)
+        _prefetch(rec, (i0 * w + j1) * 4)  # the same 64-byte line as j0 three times in four
+        _prefetch(rec, (i1 * w + j1) * 4)
 
 
 @njit(cache=True, inline="always")
-def _add_lookup(buf, t, rec, u, v, weight, vdoth, use_f0, f0r, f0g, f0b):  # pragma: no cover
-    """Adds weight L(u, v) (x Schlick's F(v.h) per channel) to rows _Y of sample t; L is
-    EnvMap.lookup from the texel records' RGB (_taps)."""
+def _lookup(rec, u, v, weight, vdoth, use_f0, f0r, f0g, f0b):  # pragma: no cover - compiled
+    """weight L(u, v) (x Schlick's F(v.h) per channel), L being EnvMap.lookup from the texel
+    records' RGB (_taps)."""
     i0, i1, j0, j1, fx, fy = _taps(u, v, rec.shape[0], rec.shape[1])
     w00, w01 = (1.0 - fx) * (1.0 - fy), fx * (1.0 - fy)
     w10, w11 = (1.0 - fx) * fy, fx * fy
-    rgb = (
-        w00 * rec[i0, j0, 0] + w01 * rec[i0, j1, 0] + w10 * rec[i1, j0, 0] + w11 * rec[i1, j1, 0],
-        w00 * rec[i0, j0, 1] + w01 * rec[i0, j1, 1] + w10 * rec[i1, j0, 1] + w11 * rec[i1, j1, 1],
-        w00 * rec[i0, j0, 2] + w01 * rec[i0, j1, 2] + w10 * rec[i1, j0, 2] + w11 * rec[i1, j1, 2],
-    )
+    r = w00 * rec[i0, j0, 0] + w01 * rec[i0, j1, 0] + w10 * rec[i1, j0, 0] + w11 * rec[i1, j1, 0]
+    g = w00 * rec[i0, j0, 1] + w01 * rec[i0, j1, 1] + w10 * rec[i1, j0, 1] + w11 * rec[i1, j1, 1]
+    b = w00 * rec[i0, j0, 2] + w01 * rec[i0, j1, 2] + w10 * rec[i1, j0, 2] + w11 * rec[i1, j1, 2]
     if use_f0:
         m = 1.0 - min(max(vdoth, 0.0), 1.0)
         m5 = m * m * m * m * m
-        buf[_Y * _BATCH + t] += rgb[0] * weight * (f0r + (1.0 - f0r) * m5)
-        buf[(_Y + 1) * _BATCH + t] += rgb[1] * weight * (f0g + (1.0 - f0g) * m5)
-        buf[(_Y + 2) * _BATCH + t] += rgb[2] * weight * (f0b + (1.0 - f0b) * m5)
-    else:
-        buf[_Y * _BATCH + t] += rgb[0] * weight
-        buf[(_Y + 1) * _BATCH + t] += rgb[1] * weight
-        buf[(_Y + 2) * _BATCH + t] += rgb[2] * weight
+        return (
+            r * weight * (f0r + (1.0 - f0r) * m5),
+            g * weight * (f0g + (1.0 - f0g) * m5),
+            b * weight * (f0b + (1.0 - f0b) * m5),
+        )
+    return r * weight, g * weight, b * weight
 
 
 @njit(cache=True, error_model="numpy")
-def _shade_stage(buf, n, rec, bsdf, heuristic, use_f0, f0r, f0g, f0b):  # pragma: no cover
-    """Adds each sample's MIS-weighted L f / p (x Schlick's F) of one technique to rows _Y: the
-    stage that reads the map, one independent lookup per sample so that cache misses overlap.
+def _shade_stage(buf, n, rec, heuristic, use_f0, f0r, f0g, f0b):  # pragma: no cover - compiled
+    """Rows _Y: each sample's Y, the MIS-weighted L f / p (x Schlick's F) of the BSDF technique
+    plus (unless ``heuristic`` is 0, BSDF only) the emitter technique's: the stage that reads
+    the map, independent lookups whose records the prefetch stages requested.
 
     The weights take both pdfs at the sample's texel, p_e from the records' float32 copy (the
     BSDF technique's texel from (u, v), the emitter's the sampled one), p_b exact. Invalid
     samples carry ratio 0 and add 0 (their weight is not computed: 0 / 0 would be NaN)."""
     h, w = rec.shape[0], rec.shape[1]
-    if bsdf:
-        for t in range(min(n, _BATCH)):
-            u, v = buf[_B_U * _BATCH + t], buf[_B_V * _BATCH + t]
-            i, j = min(int(v * h), h - 1), min(int(u * w), w - 1)
-            ratio = buf[_B_RATIO * _BATCH + t]
-            hw = _heuristic(buf[_B_PDF * _BATCH + t], np.float64(rec[i, j, 3]), heuristic)
-            weight = hw * ratio if ratio > 0.0 else 0.0
-            _add_lookup(buf, t, rec, u, v, weight, buf[_B_VH * _BATCH + t], use_f0, f0r, f0g,
-                        f0b)  # fmt: skip
-    else:
-        for t in range(min(n, _BATCH)):
+    for t in range(min(n, _BATCH)):
+        u, v = buf[_B_U * _BATCH + t], buf[_B_V * _BATCH + t]
+        i, j = min(int(v * h), h - 1), min(int(u * w), w - 1)
+        ratio = buf[_B_RATIO * _BATCH + t]
+        hw = _heuristic(buf[_B_PDF * _BATCH + t], np.float64(rec[i, j, 3]), heuristic)
+        weight = hw * ratio if ratio > 0.0 else 0.0
+        r, g, b = _lookup(rec, u, v, weight, buf[_B_VH * _BATCH + t], use_f0, f0r, f0g, f0b)
+        if heuristic != 0:
             i, j = int(buf[_E_ROW * _BATCH + t]), int(buf[_E_COL * _BATCH + t])
             ratio = buf[_E_RATIO * _BATCH + t]
             hw = _heuristic(np.float64(rec[i, j, 3]), buf[_E_PDF * _BATCH + t], heuristic)
             weight = hw * ratio if ratio > 0.0 else 0.0
-            _add_lookup(buf, t, rec, buf[_E_U * _BATCH + t], buf[_E_V * _BATCH + t], weight,
-                        buf[_E_VH * _BATCH + t], use_f0, f0r, f0g, f0b)  # fmt: skip
+            re, ge, be = _lookup(rec, buf[_E_U * _BATCH + t], buf[_E_V * _BATCH + t], weight,
+                                 buf[_E_VH * _BATCH + t], use_f0, f0r, f0g, f0b)  # fmt: skip
+            r, g, b = r + re, g + ge, b + be
+        buf[_Y * _BATCH + t] = r
+        buf[(_Y + 1) * _BATCH + t] = g
+        buf[(_Y + 2) * _BATCH + t] = b
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
@@ -528,7 +548,6 @@ def _reference_kernel(
         spp_here = spp if vz > 0.0 else 0
         for k0 in range(0, spp_here, _BATCH):
             n = min(_BATCH, spp - k0)
-            buf[_Y * _BATCH :] = 0.0
             _uniform_stage(points, k0, n, pixels[p], seed, seeds, sampler, buf)
             _bsdf_stage(buf, n, R, vx, vy, vz, alpha, a2, qv, separable)
             _prefetch_stage(buf, n, rec, _B_U, _B_V)
@@ -537,9 +556,7 @@ def _reference_kernel(
                                 texel_pdf)  # fmt: skip
                 _emitter_stage(buf, n, R, vx, vy, vz, a2, qv, separable)
                 _prefetch_stage(buf, n, rec, _E_U, _E_V)
-            _shade_stage(buf, n, rec, True, heuristic, use_f0, f0[0], f0[1], f0[2])
-            if heuristic != 0:
-                _shade_stage(buf, n, rec, False, heuristic, use_f0, f0[0], f0[1], f0[2])
+            _shade_stage(buf, n, rec, heuristic, use_f0, f0[0], f0[1], f0[2])
             for c in range(3):
                 for t in range(min(n, _BATCH)):
                     y = buf[(_Y + c) * _BATCH + t]
