@@ -22,7 +22,7 @@ from approxlab.cases import ltc_kernels as K
 
 CPP_SECONDS = 76.7  # the authors' fitter, one core (shared/reference/ltc_ggx/README.md)
 TARGET_SECONDS = 15.0
-REPEATS = 2
+REPEATS = 3
 TIMED = ("published", "fast", "fast-l3")
 INDEPENDENT_SAMPLES = 16384  # per proposal, as docs/ltc.md's tables
 

@@ -280,7 +280,7 @@ def test_variant_settings_round_trip_through_the_config():
         C.LTCSettings(magnitude="energy")
 
 
-def hemisphere_integral(v: np.ndarray, alpha: float, nodes: int = 400) -> float:
+def hemisphere_integral(v: np.ndarray, alpha: float, nodes: int = 300) -> float:
     # int f dl by Gauss-Legendre in (theta, phi) over theta in [0, pi/2], phi in [0, pi] (the
     # lobe is symmetric in y), times 2: independent of every sampler.
     x, w = np.polynomial.legendre.leggauss(nodes)
@@ -313,8 +313,8 @@ def test_albedo_table_matches_quadrature_and_the_mirror_limit():
             lam = K._lambda(alpha, v[2])
             assert table[i, t] == pytest.approx((1 + lam) / (1 + 2 * lam), rel=1e-12)
             continue
-        # 2^14 Sobol VNDF samples vs a 400^2 Gauss-Legendre quadrature (400 and 1000 nodes
-        # agree to 5e-8 at these cells, theta_v = 1.57 included): the QMC estimate's error,
+        # 2^14 Sobol VNDF samples vs a 300^2 Gauss-Legendre quadrature (300 and 1000 nodes
+        # agree to 2e-7 at these cells, theta_v = 1.57 included): the QMC estimate's error,
         # measured at most 2.3e-5 here, is inside 1e-4.
         assert table[i, t] == pytest.approx(hemisphere_integral(v, alpha), rel=1e-4), (i, t)
 
