@@ -47,6 +47,7 @@ and the benchmark's baseline.
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass, field
 from functools import cache
 
@@ -161,12 +162,17 @@ _BATCH = 128
 #: Pixels per dynamically scheduled chunk of the parallel loop.
 _CHUNK = 16
 _U = 0  # rows 0-3: the sample points, dimension d in row d
-# BSDF technique: f / p_b (0 where invalid), p_b, equirect (u, v) of the world direction, v.h
-_B_RATIO, _B_PDF, _B_U, _B_V, _B_VH = 4, 5, 6, 7, 8
-# Emitter technique: the same, plus cos theta and the exact p_e of the sampled texel, its texel
-_E_RATIO, _E_PDF, _E_U, _E_V, _E_VH, _E_CT, _E_PE, _E_ROW, _E_COL = range(9, 18)
-_Y = 18  # rows 18-20: the sample's estimate Y, per RGB channel
-_ROWS = 21
+# Per technique: f / p (0 where invalid), p_b, v.h, the lookup's bilinear taps (_TAPS rows:
+# flat record index of the first tap, row and column steps to the others, fractions x and y,
+# see _tap_values) and the flat index of the texel whose p_e weighs the sample.
+_TAPS = 5
+_B_RATIO, _B_PDF, _B_VH, _B_TAP, _B_TEX = 4, 5, 6, 7, 7 + _TAPS
+_E_RATIO, _E_PDF, _E_VH, _E_TAP, _E_TEX = 13, 14, 15, 16, 16 + _TAPS
+# The emitter search's results: cos theta and u of the sample, the texel's exact p_e, its row
+# and column (the column row also holds guide ranges during the search, _E_HI their ends).
+_E_CT, _E_U, _E_PE, _E_ROW, _E_COL, _E_HI = range(22, 28)
+_Y = 28  # rows 28-30: the sample's estimate Y, per RGB channel
+_ROWS = 31
 
 
 @njit(cache=True, error_model="numpy")
@@ -261,7 +267,7 @@ def _ndf_ratio(vx, vy, vz, qv, a2, separable, hx, hy, hz, lx, ly, lz):  # pragma
 
 
 @njit(cache=True, error_model="numpy")
-def _bsdf_stage(buf, n, R, vx, vy, vz, alpha, a2, qv, separable):  # pragma: no cover
+def _bsdf_stage(buf, n, R, vx, vy, vz, alpha, a2, qv, separable, h, w):  # pragma: no cover
     """VNDF directions (Heitz 2018, as references.sampling writes it) from rows _U, _U + 1:
     rows _B_*: f / p_b (0 where invalid), p_b, equirect (u, v) of the world direction, v.h.
 
@@ -305,8 +311,10 @@ def _bsdf_stage(buf, n, R, vx, vy, vz, alpha, a2, qv, separable):  # pragma: no 
             r01 * lx + r11 * ly + r21 * lz,
             r02 * lx + r12 * ly + r22 * lz,
         )
-        buf[_B_U * _BATCH + t] = eu
-        buf[_B_V * _BATCH + t] = ev
+        tap = _tap_values(eu, ev, h, w)
+        for q in range(_TAPS):
+            buf[(_B_TAP + q) * _BATCH + t] = tap[q]
+        buf[_B_TEX * _BATCH + t] = min(int(ev * h), h - 1) * w + min(int(eu * w), w - 1)
 
 
 @njit(cache=True, inline="always")
@@ -370,13 +378,13 @@ def _emitter_search(buf, n, row_cdf, col_cdf, row_guide, col_guide, cos_edges,
         g = int(buf[_E_COL * _BATCH + t])
         lo, hi = base + col_guide[g], min(base + col_guide[g + 1] + 1, base + w)
         buf[_E_COL * _BATCH + t] = lo
-        buf[_E_V * _BATCH + t] = hi  # row _E_V is scratch until _emitter_stage
+        buf[_E_HI * _BATCH + t] = hi
         _prefetch(col_cdf, lo)
         _prefetch(col_cdf, hi)
     for t in range(min(n, _BATCH)):
         u3 = buf[(_U + 3) * _BATCH + t]
         i = int(buf[_E_ROW * _BATCH + t])
-        k = _search(col_cdf, int(buf[_E_COL * _BATCH + t]), int(buf[_E_V * _BATCH + t]), u3)
+        k = _search(col_cdf, int(buf[_E_COL * _BATCH + t]), int(buf[_E_HI * _BATCH + t]), u3)
         t1 = _remainder(u3, col_cdf[k], col_cdf[k + 1])
         j = k - i * (w + 1)
         buf[_E_U * _BATCH + t] = (j + t1) / w
@@ -385,12 +393,13 @@ def _emitter_search(buf, n, row_cdf, col_cdf, row_guide, col_guide, cos_edges,
     for t in range(min(n, _BATCH)):
         i, j = int(buf[_E_ROW * _BATCH + t]), int(buf[_E_COL * _BATCH + t])
         buf[_E_PE * _BATCH + t] = texel_pdf[i, j]
+        buf[_E_TEX * _BATCH + t] = i * w + j
 
 
 @njit(cache=True, error_model="numpy")
-def _emitter_stage(buf, n, R, vx, vy, vz, a2, qv, separable):  # pragma: no cover - compiled
+def _emitter_stage(buf, n, R, vx, vy, vz, a2, qv, separable, h, w):  # pragma: no cover
     """Emitter directions from rows _E_CT, _E_U (uniform in solid angle inside the texel): rows
-    _E_RATIO (f / p_e, 0 where invalid), _E_PDF (p_b), _E_V and _E_VH."""
+    _E_RATIO (f / p_e, 0 where invalid), _E_PDF (p_b), _E_VH and the taps."""
     den2 = 2.0 * (vz + qv)
     r00, r01, r02 = R[0, 0], R[0, 1], R[0, 2]
     r10, r11, r12 = R[1, 0], R[1, 1], R[1, 2]
@@ -399,7 +408,9 @@ def _emitter_stage(buf, n, R, vx, vy, vz, a2, qv, separable):  # pragma: no cove
         ct = buf[_E_CT * _BATCH + t]
         eu = buf[_E_U * _BATCH + t]
         st = np.sqrt(max(0.0, 1.0 - ct * ct))
-        buf[_E_V * _BATCH + t] = atan2(st, ct) * (1.0 / np.pi)  # acos(ct) / pi
+        tap = _tap_values(eu, atan2(st, ct) * (1.0 / np.pi), h, w)  # v = acos(ct) / pi
+        for q in range(_TAPS):
+            buf[(_E_TAP + q) * _BATCH + t] = tap[q]
         sin_phi, cos_phi = sincos_2pi(eu - 0.5)
         wx, wy, wz = st * sin_phi, ct, -st * cos_phi
         lx = r00 * wx + r01 * wy + r02 * wz
@@ -456,7 +467,7 @@ def _taps(u, v, h, w):  # pragma: no cover - compiled
     x = u * w - 0.5
     y = min(max(v * h - 0.5, 0.0), h - 1.0)
     x0 = np.floor(x)
-    y0 = min(np.floor(y), max(h - 2, 0))
+    y0 = min(np.floor(y), float(max(h - 2, 0)))  # a float bound: a mixed min does not vectorize
     i0 = int(y0)
     j0 = int(x0)
     j0 = j0 + w if j0 < 0 else j0  # x >= -0.5, so x0 >= -1
@@ -464,29 +475,42 @@ def _taps(u, v, h, w):  # pragma: no cover - compiled
     return i0, min(i0 + 1, h - 1), j0, 0 if j1 >= w else j1, x - x0, y - y0
 
 
+@njit(cache=True, inline="always")
+def _tap_values(u, v, h, w):  # pragma: no cover - compiled
+    """The _TAPS rows of (u, v): the taps as flat texel indices (the first, the steps to the
+    next row and column) and the fractions. Arithmetic only, so the direction stages compute
+    them vectorized and the lookups only load. (The stages store them: an inlined helper that
+    stores into the block buffer itself stops LLVM from vectorizing the loop.)"""
+    i0, i1, j0, j1, fx, fy = _taps(u, v, h, w)
+    return float(i0 * w + j0), float((i1 - i0) * w), float(j1 - j0), fx, fy  # all exact
+
+
 @njit(cache=True, error_model="numpy")
-def _prefetch_stage(buf, n, rec, u_row, v_row):  # pragma: no cover - compiled
-    """Cache hints for the texel records that the lookups of rows (u_row, v_row) will read,
-    issued a stage ahead so that their misses overlap with other work."""
-    h, w = rec.shape[0], rec.shape[1]
+def _prefetch_stage(buf, n, rec, row):  # pragma: no cover - compiled
+    """Cache hints for the texel records (flat, 4 floats each) of the taps in rows row ..,
+    issued a stage ahead of the lookups so that their misses overlap with other work."""
     for t in range(min(n, _BATCH)):
-        i0, i1, j0, j1, _, _ = _taps(buf[u_row * _BATCH + t], buf[v_row * _BATCH + t], h, w)
-        _prefetch(rec, (i0 * w + j0) * 4)
-        _prefetch(rec, (i1 * w + j0) * 4)
-        _prefetch(rec, (i0 * w + j1) * 4)  # the same 64-byte line as j0 three times in four
-        _prefetch(rec, (i1 * w + j1) * 4)
+        k = int(buf[row * _BATCH + t])
+        di, dj = int(buf[(row + 1) * _BATCH + t]), int(buf[(row + 2) * _BATCH + t])
+        _prefetch(rec, 4 * k)
+        _prefetch(rec, 4 * (k + di))
+        _prefetch(rec, 4 * (k + dj))  # the same 64-byte line as k three times in four
+        _prefetch(rec, 4 * (k + di + dj))
 
 
 @njit(cache=True, inline="always")
-def _lookup(rec, u, v, weight, vdoth, use_f0, f0r, f0g, f0b):  # pragma: no cover - compiled
-    """weight L(u, v) (x Schlick's F(v.h) per channel), L being EnvMap.lookup from the texel
-    records' RGB (_taps)."""
-    i0, i1, j0, j1, fx, fy = _taps(u, v, rec.shape[0], rec.shape[1])
+def _lookup(buf, t, rec, row, weight, vdoth, use_f0, f0r, f0g, f0b):  # pragma: no cover
+    """weight L (x Schlick's F(v.h) per channel), L being EnvMap.lookup from the flat texel
+    records' RGB at the taps of rows row .. (_tap_values)."""
+    k = 4 * int(buf[row * _BATCH + t])
+    di, dj = 4 * int(buf[(row + 1) * _BATCH + t]), 4 * int(buf[(row + 2) * _BATCH + t])
+    fx, fy = buf[(row + 3) * _BATCH + t], buf[(row + 4) * _BATCH + t]
     w00, w01 = (1.0 - fx) * (1.0 - fy), fx * (1.0 - fy)
     w10, w11 = (1.0 - fx) * fy, fx * fy
-    r = w00 * rec[i0, j0, 0] + w01 * rec[i0, j1, 0] + w10 * rec[i1, j0, 0] + w11 * rec[i1, j1, 0]
-    g = w00 * rec[i0, j0, 1] + w01 * rec[i0, j1, 1] + w10 * rec[i1, j0, 1] + w11 * rec[i1, j1, 1]
-    b = w00 * rec[i0, j0, 2] + w01 * rec[i0, j1, 2] + w10 * rec[i1, j0, 2] + w11 * rec[i1, j1, 2]
+    a, b, c, d = k, k + dj, k + di, k + di + dj
+    r = w00 * rec[a] + w01 * rec[b] + w10 * rec[c] + w11 * rec[d]
+    g = w00 * rec[a + 1] + w01 * rec[b + 1] + w10 * rec[c + 1] + w11 * rec[d + 1]
+    b = w00 * rec[a + 2] + w01 * rec[b + 2] + w10 * rec[c + 2] + w11 * rec[d + 2]
     if use_f0:
         m = 1.0 - min(max(vdoth, 0.0), 1.0)
         m5 = m * m * m * m * m
@@ -502,26 +526,26 @@ def _lookup(rec, u, v, weight, vdoth, use_f0, f0r, f0g, f0b):  # pragma: no cove
 def _shade_stage(buf, n, rec, heuristic, use_f0, f0r, f0g, f0b):  # pragma: no cover - compiled
     """Rows _Y: each sample's Y, the MIS-weighted L f / p (x Schlick's F) of the BSDF technique
     plus (unless ``heuristic`` is 0, BSDF only) the emitter technique's: the stage that reads
-    the map, independent lookups whose records the prefetch stages requested.
+    the map (``rec``: the texel records, flat), independent lookups whose records the prefetch
+    stages requested.
 
     The weights take both pdfs at the sample's texel, p_e from the records' float32 copy (the
     BSDF technique's texel from (u, v), the emitter's the sampled one), p_b exact. Invalid
     samples carry ratio 0 and add 0 (their weight is not computed: 0 / 0 would be NaN)."""
-    h, w = rec.shape[0], rec.shape[1]
     for t in range(min(n, _BATCH)):
-        u, v = buf[_B_U * _BATCH + t], buf[_B_V * _BATCH + t]
-        i, j = min(int(v * h), h - 1), min(int(u * w), w - 1)
+        pe = np.float64(rec[4 * int(buf[_B_TEX * _BATCH + t]) + 3])
         ratio = buf[_B_RATIO * _BATCH + t]
-        hw = _heuristic(buf[_B_PDF * _BATCH + t], np.float64(rec[i, j, 3]), heuristic)
+        hw = _heuristic(buf[_B_PDF * _BATCH + t], pe, heuristic)
         weight = hw * ratio if ratio > 0.0 else 0.0
-        r, g, b = _lookup(rec, u, v, weight, buf[_B_VH * _BATCH + t], use_f0, f0r, f0g, f0b)
+        r, g, b = _lookup(buf, t, rec, _B_TAP, weight, buf[_B_VH * _BATCH + t], use_f0, f0r,
+                          f0g, f0b)  # fmt: skip
         if heuristic != 0:
-            i, j = int(buf[_E_ROW * _BATCH + t]), int(buf[_E_COL * _BATCH + t])
+            pe = np.float64(rec[4 * int(buf[_E_TEX * _BATCH + t]) + 3])
             ratio = buf[_E_RATIO * _BATCH + t]
-            hw = _heuristic(np.float64(rec[i, j, 3]), buf[_E_PDF * _BATCH + t], heuristic)
+            hw = _heuristic(pe, buf[_E_PDF * _BATCH + t], heuristic)
             weight = hw * ratio if ratio > 0.0 else 0.0
-            re, ge, be = _lookup(rec, buf[_E_U * _BATCH + t], buf[_E_V * _BATCH + t], weight,
-                                 buf[_E_VH * _BATCH + t], use_f0, f0r, f0g, f0b)  # fmt: skip
+            re, ge, be = _lookup(buf, t, rec, _E_TAP, weight, buf[_E_VH * _BATCH + t], use_f0,
+                                 f0r, f0g, f0b)  # fmt: skip
             r, g, b = r + re, g + ge, b + be
         buf[_Y * _BATCH + t] = r
         buf[(_Y + 1) * _BATCH + t] = g
@@ -536,6 +560,8 @@ def _reference_kernel(
     """Per pixel, blocks of _BATCH samples through the stages: sample points, BSDF directions,
     their lookups, emitter texels, their directions, their lookups; then the sums of Y, Y^2."""
     a2 = alpha * alpha
+    h, w = texel_pdf.shape[0], texel_pdf.shape[1]
+    rec = rec.reshape(-1)  # the texel records, flat: texel k's at 4 k
     for p in prange(frames.shape[0]):
         R = frames[p]
         vx, vy, vz = views[p, 0], views[p, 1], views[p, 2]
@@ -549,13 +575,13 @@ def _reference_kernel(
         for k0 in range(0, spp_here, _BATCH):
             n = min(_BATCH, spp - k0)
             _uniform_stage(points, k0, n, pixels[p], seed, seeds, sampler, buf)
-            _bsdf_stage(buf, n, R, vx, vy, vz, alpha, a2, qv, separable)
-            _prefetch_stage(buf, n, rec, _B_U, _B_V)
+            _bsdf_stage(buf, n, R, vx, vy, vz, alpha, a2, qv, separable, h, w)
+            _prefetch_stage(buf, n, rec, _B_TAP)
             if heuristic != 0:
                 _emitter_search(buf, n, row_cdf, col_cdf, row_guide, col_guide, cos_edges,
                                 texel_pdf)  # fmt: skip
-                _emitter_stage(buf, n, R, vx, vy, vz, a2, qv, separable)
-                _prefetch_stage(buf, n, rec, _E_U, _E_V)
+                _emitter_stage(buf, n, R, vx, vy, vz, a2, qv, separable, h, w)
+                _prefetch_stage(buf, n, rec, _E_TAP)
             _shade_stage(buf, n, rec, heuristic, use_f0, f0[0], f0[1], f0[2])
             for c in range(3):
                 for t in range(min(n, _BATCH)):
@@ -599,6 +625,21 @@ def _check_args(scene, env, spp, g2, mis, sampler, seed, owner):
     return spp, _check_seed(seed, owner)
 
 
+#: One EnvSampler per live map (35 ms to build for 1024 x 512): validation renders many
+#: scenes under one map. Keyed weakly on the map, checked against its pixel array.
+_SAMPLERS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _env_sampler(env: EnvMap) -> EnvSampler:
+    """The (cached) luminance sampler of ``env``."""
+    hit = _SAMPLERS.get(env)
+    if hit is not None and hit[0] is env.pixels:
+        return hit[1]
+    es = EnvSampler(env)
+    _SAMPLERS[env] = (env.pixels, es)
+    return es
+
+
 def _masked(scene: Scene) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Flat indices, frames (P, 3, 3) and local views (P, 3) of the scene's masked pixels."""
     flat = np.flatnonzero(scene.mask.ravel())
@@ -630,7 +671,7 @@ def shade_reference(
     """
     spp, seed = _check_args(scene, env, spp, g2, mis, sampler, seed, "shade_reference")
     flat, frames, views = _masked(scene)
-    es = EnvSampler(env)
+    es = _env_sampler(env)
     f0 = np.zeros(3) if scene.f0 is None else np.asarray(scene.f0, dtype=np.float64)
     mean = np.empty((flat.size, 3))
     var = np.empty((flat.size, 3))
@@ -672,7 +713,7 @@ def shade_reference_numpy(
     spp, seed = _check_args(scene, env, spp, g2, mis, sampler, seed, owner)
     chunk = check_positive_int("chunk", chunk, owner=owner)
     flat, frames, views = _masked(scene)
-    es = EnvSampler(env)
+    es = _env_sampler(env)
     f0 = None if scene.f0 is None else np.asarray(scene.f0, dtype=np.float64)
     alpha = scene.alpha
     mean = np.empty((flat.size, 3))
