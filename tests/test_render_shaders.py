@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from numba import get_num_threads, set_num_threads
 from scipy import stats
 
 from approxlab.errors import ApproxlabError
@@ -102,6 +103,27 @@ def test_kernel_matches_numpy(sun_map, mis, g2, sampler, f0):
     assert np.allclose(fast.image, slow.image, rtol=1e-9, atol=1e-12 * scale)
     assert np.allclose(fast.variance, slow.variance, rtol=1e-8, atol=1e-12 * scale**2)
     assert np.all(fast.image[~scene.mask] == 0)
+
+
+@pytest.mark.parametrize("sampler", ["sobol", "independent"])
+def test_kernel_blocks_and_threads(sun_map, sampler):
+    """Samples run in blocks of 128 (the kernel's _BATCH): 200 spp is a full block and a
+    partial one, which must still match numpy sample for sample; and the image does not depend
+    on the number of threads (pixels are independent, each summed in one order)."""
+    scene = sphere_scene(12, 0.5, f0=0.5)
+    kw = {"spp": 200, "sampler": sampler, "seed": 8}
+    fast = shade_reference(scene, sun_map, **kw)
+    slow = shade_reference_numpy(scene, sun_map, **kw)
+    scale = np.abs(slow.image).max()  # tolerances as in test_kernel_matches_numpy
+    assert np.allclose(fast.image, slow.image, rtol=1e-9, atol=1e-12 * scale)
+    assert np.allclose(fast.variance, slow.variance, rtol=1e-8, atol=1e-12 * scale**2)
+    threads = get_num_threads()
+    set_num_threads(1)
+    try:
+        one = shade_reference(scene, sun_map, **kw)
+    finally:
+        set_num_threads(threads)
+    assert np.array_equal(one.image, fast.image) and np.array_equal(one.variance, fast.variance)
 
 
 @pytest.mark.parametrize(

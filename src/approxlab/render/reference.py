@@ -266,7 +266,7 @@ def _ndf_ratio(vx, vy, vz, qv, a2, separable, hx, hy, hz, lx, ly, lz):  # pragma
     return d, ratio
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
 def _bsdf_stage(buf, n, R, vx, vy, vz, alpha, a2, qv, separable, h, w):  # pragma: no cover
     """VNDF directions (Heitz 2018, as references.sampling writes it) from rows _U, _U + 1:
     rows _B_*: f / p_b (0 where invalid), p_b, equirect (u, v) of the world direction, v.h.
@@ -396,7 +396,7 @@ def _emitter_search(buf, n, row_cdf, col_cdf, row_guide, col_guide, cos_edges,
         buf[_E_TEX * _BATCH + t] = i * w + j
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
 def _emitter_stage(buf, n, R, vx, vy, vz, a2, qv, separable, h, w):  # pragma: no cover
     """Emitter directions from rows _E_CT, _E_U (uniform in solid angle inside the texel): rows
     _E_RATIO (f / p_e, 0 where invalid), _E_PDF (p_b), _E_VH and the taps."""
@@ -522,7 +522,7 @@ def _lookup(buf, t, rec, row, weight, vdoth, use_f0, f0r, f0g, f0b):  # pragma: 
     return r * weight, g * weight, b * weight
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
 def _shade_stage(buf, n, rec, heuristic, use_f0, f0r, f0g, f0b):  # pragma: no cover - compiled
     """Rows _Y: each sample's Y, the MIS-weighted L f / p (x Schlick's F) of the BSDF technique
     plus (unless ``heuristic`` is 0, BSDF only) the emitter technique's: the stage that reads
