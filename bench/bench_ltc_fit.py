@@ -135,7 +135,9 @@ def main() -> dict:
     out["numpy_over_numba_eval"] = round(rates["eval_us_numpy"] / rates["eval_us_numba"], 1)
 
     published = C.load_published()
-    C.fit_table(C.PUBLISHED, size=4, workers=1)  # warm-up: numba's cache into this process
+    # Warm-up: numba's cache into this process and the worker pool's forkserver started (the
+    # first pool of a process costs ~1.6 s more than later ones), so no timed run pays them.
+    C.fit_table(C.PUBLISHED, size=4, workers=2)
     tables, walls = {}, {name: [] for name in TIMED}
     for _ in range(REPEATS):
         for name in TIMED:
@@ -157,6 +159,13 @@ def main() -> dict:
         out[f"{name}_over_published_wall"] = round(
             out[f"{name}_wall_s"] / out["published_wall_s"], 3
         )
+        out[f"{name}_over_published_nfev"] = round(
+            out[f"{name}_nfev_per_cell"] / out["published_nfev_per_cell"], 3
+        )
+    for name in ("fast", "fast-l3"):  # runs of one round saw about the same load
+        ratios = [a / b for a, b in zip(walls[name], walls["published"], strict=True)]
+        out[f"{name}_over_published_wall_per_round"] = str([round(r, 3) for r in ratios])
+        out[f"{name}_over_published_wall_median_round"] = round(float(np.median(ratios)), 3)
     # approxlab-l3 is a post-step on approxlab's shapes (the magnitude does not change the fit;
     # tests/test_cases_ltc.py checks l3_magnitudes against the variant's own fit).
     t0 = time.perf_counter()
