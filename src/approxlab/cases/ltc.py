@@ -19,7 +19,9 @@ approxlab's own choices (each a field of :class:`LTCSettings`, reported separate
 docs/ltc.md): more samples, a fixed point set (MIS of the reference and of the LTC the round starts
 from, drawn once per round, so the objective is a smooth deterministic function; a few rounds
 re-centre it on the fit), a converged Nelder-Mead (best point, simplex-size test, more iterations),
-and a second start (the isotropic fit of the row) kept when better.
+a second start (the isotropic fit of the row) kept when better, a smaller start simplex (``fast``)
+and the L3-optimal magnitude of the fitted shape instead of the albedo (``magnitude='l3'``: lower
+L3 error, ~0.5% off the white-furnace value in a typical cell and up to 38% at grazing views).
 """
 
 from __future__ import annotations
