@@ -142,8 +142,10 @@ def fit_from_starts(
     the continuation on ``objective``; a coarse result is polished on ``objective`` only where it
     can win: when there is no full result yet, or when its full value is already below the best
     full result (each such check costs one evaluation, counted). The lowest full value still wins.
-    What is given up: a cold start whose coarse minimum is in another basin lying within the
-    polish gain (the quadratic MC shift of the minimizer, ~1e-6 relative) of the best.
+    What is given up: a cold start whose coarse minimum lies in another basin within the polish
+    gain of the best (the objective drop from the coarse minimum to the full one; measured on 72
+    Combined(4) cells with 2048 of 32768 directions: median 3e-4, p90 1.6e-3, max 9e-3 relative),
+    and a coarse fit that ends in another basin than a full-set fit from the same start would.
     """
     if not starts:
         raise ApproxlabError("The 'starts' parameter of fit_from_starts must not be empty.")
@@ -163,6 +165,7 @@ def fit_from_starts(
         )
 
     pending = []  # (position, coarse result) of the cold starts, when coarse
+    unpolished = set()  # positions holding a coarse result (never the winner of a tie)
     results: list[FitResult | None] = []
     for start, s in zip(starts, seeds, strict=True):
         if coarse is not None and start.label != "continuation":
@@ -177,6 +180,7 @@ def fit_from_starts(
             value, checked = float(objective.value(rough.x)), 1
             if not value < min(done):
                 results[position] = replace(rough, fun=value, nfev=rough.nfev + 1)
+                unpolished.add(position)
                 continue
         polish = run(objective, rough.x, int(seeds[position]), rough.start)
         results[position] = replace(
@@ -185,7 +189,8 @@ def fit_from_starts(
             njev=polish.njev + rough.njev,
             nit=polish.nit + rough.nit,
         )
-    best = min(results, key=lambda r: r.fun)  # min keeps the first of equal values
+    # min keeps the first of equal values; a coarse result, not refined on objective, loses ties
+    best = results[min(range(len(results)), key=lambda i: (results[i].fun, i in unpolished))]
     total = replace(
         best,
         nfev=sum(r.nfev for r in results) + extra_nfev,
