@@ -188,8 +188,9 @@ class CombinedMultiLobe(SGMixture):
         lam = v["sharpness"]
         beta = v["base"] + self.offsets * v["spread"]
         sb, cb = np.sin(beta), np.cos(beta)
-        zeros = np.zeros(self.count)
-        axes = np.column_stack([-sb, zeros, cb])
+        axes = np.zeros((self.count, 3))  # filled, not stacked: this runs at every evaluation
+        axes[:, 0] = -sb
+        axes[:, 2] = cb
         w, dw = self._envelope(v["width"])
         if self.amplitude == "free":
             scale = v["peak"]
@@ -209,8 +210,9 @@ class CombinedMultiLobe(SGMixture):
                 dbeta[:, idx["sharpness"]] = self.offsets * v["fraction"] * (-0.5) * lam**-1.5
             else:
                 dbeta[:, idx["spread"]] = self.offsets
-        daxis = np.column_stack([-cb, zeros, -sb])  # d axis / d beta
-        dmu = daxis[:, :, None] * dbeta[:, None, :]
+        dmu = np.zeros((self.count, 3, n))  # d axis / d beta = (-cos beta, 0, -sin beta)
+        dmu[:, 0, :] = -cb[:, None] * dbeta
+        dmu[:, 2, :] = -sb[:, None] * dbeta
         dlam = np.zeros((self.count, n))
         dlam[:, idx["sharpness"]] = 1.0
         damp = np.zeros((self.count, n))
