@@ -8,7 +8,9 @@ published table, the independent L3 comparison (mean error, "no worse than the p
 in what fraction of cells, each table with its own magnitude) and each magnitude's energy against
 an accurate albedo. The speed target's own choice is ``fast-l3`` (and ``fast``, its
 energy-preserving twin): the published procedure, ``fast`` and ``fast-l3`` are timed in turn,
-REPEATS times, after one warm-up, so that all three see the same load.
+REPEATS rounds, after one warm-up; on a shared machine the median over rounds of the ratio within
+a round (runs seconds apart see about the same load) is the robust figure, the least disturbed
+run of each the quiet-machine one.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from approxlab.cases import ltc_kernels as K
 
 CPP_SECONDS = 76.7  # the authors' fitter, one core (shared/reference/ltc_ggx/README.md)
 TARGET_SECONDS = 15.0
-REPEATS = 3
+REPEATS = 4
 TIMED = ("published", "fast", "fast-l3")
 INDEPENDENT_SAMPLES = 16384  # per proposal, as docs/ltc.md's tables
 
