@@ -8,7 +8,9 @@ rate independent of the image size, and the full render would take minutes). Tar
 
 The machines are shared: every figure is the best of several runs, the single-thread figure is
 taken in process CPU time (time the kernel was actually on a core) as well as wall time, and the
-load average is reported next to them.
+load average is reported next to them; ``two_thread_scaling`` (2-core rate over the 1-thread
+rate) near 2 says the second core was free. The map's luminance sampler is built once per map
+(35 ms, cached by the renderer), so the timed renders measure the sampling itself.
 """
 
 from __future__ import annotations
@@ -77,6 +79,7 @@ def main() -> dict:
         "fraction_of_target": round(fast / 1e6 / 18.0, 3),
         "single_thread_ns_per_sample_wall": round(wall_ns, 1),
         "single_thread_ns_per_sample_cpu": round(cpu_ns, 1),
+        "two_thread_scaling": round(fast * wall_ns / 1e9, 2),
         "load_average_1min": [round(load_before, 2), round(os.getloadavg()[0], 2)],
     }
 

@@ -33,16 +33,27 @@ conservative error bar.
 
 The hot loop is one numba kernel, parallel over pixels with dynamic scheduling (chunks of
 ``_CHUNK`` pixels, so that on a shared machine a descheduled thread does not hold up the render).
-Each pixel runs its samples in batches of ``_BATCH`` through four stages: VNDF directions,
-their map lookups, emitter directions, their lookups. The lookup stages do nothing but
-independent loads, so their cache misses overlap; per sample they read one 16-byte texel record
-(RGB and the float32 pdf, :attr:`EnvSampler.texel_records`) per bilinear tap. Emitter sampling
-narrows its two binary searches with guide tables (:func:`envsampling.guide_table`: the same bins,
-in expected O(1) steps), and sin/cos/atan2/acos come from :mod:`.kernelmath` (branch-free
-Cephes polynomials, within 1e-15 of libm). :func:`shade_reference_numpy` computes the
-same estimator from the same points with the vectorized numpy references (:mod:`references.ggx`,
-:mod:`references.sampling`, :meth:`EnvMap.lookup`, :class:`EnvSampler`) and is the cross-check
-and the benchmark's baseline.
+Each pixel runs its samples in blocks of ``_BATCH`` through stages that are plain loops over the
+block, in structure-of-arrays form (rows of one buffer, see ``_ROWS``): sample points; VNDF
+directions; emitter texels (the CDF inversion); emitter directions; the map lookups of both
+techniques with their MIS weights. Why they are written as they are (docs/validation.md has
+what each choice bought):
+
+- the arithmetic stages (points, both direction stages, including the lookups' bilinear taps)
+  are branch-free (selects, no early exits, helpers return values instead of storing), so LLVM
+  vectorizes them; they and the lookups use FMA contraction (fastmath ``contract`` only: no
+  reassociation, no NaN/Inf assumptions), which moves results by ~1e-15;
+- the inversion narrows its binary searches with guide tables (:func:`envsampling.guide_table`:
+  the same bins, in expected O(1) steps) and runs in four passes over the block, each
+  prefetching what the next one reads (column guide, CDF range, texel pdf), so that the misses
+  of a block overlap instead of one sample's chain of dependent loads stalling at a time;
+- the lookups read one 16-byte record (RGB and the float32 pdf,
+  :attr:`EnvSampler.texel_records`) per bilinear tap, prefetched a stage ahead.
+
+sin/cos/atan2/acos come from :mod:`.kernelmath` (branch-free Cephes polynomials, within 1e-15
+of libm). :func:`shade_reference_numpy` computes the same estimator from the same points with
+the vectorized numpy references (:mod:`references.ggx`, :mod:`references.sampling`,
+:meth:`EnvMap.lookup`, :class:`EnvSampler`) and is the cross-check and the benchmark's baseline.
 """
 
 from __future__ import annotations
