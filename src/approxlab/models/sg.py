@@ -28,6 +28,8 @@ from numba import njit
 
 from ..errors import ApproxlabError, check_range
 from ..sphere import orthonormal_basis
+from ..vector_math import exp as vexp
+from ..vector_math import exp_inplace
 from .base import (
     amplitude_max,
     cell_context,
@@ -169,7 +171,7 @@ def _sum_kernel(d, w, lam, amp, out):  # pragma: no cover - compiled
         acc = 0.0
         x, y, z = d[n, 0], d[n, 1], d[n, 2]
         for k in range(lam.shape[0]):
-            acc += amp[k] * np.exp(w[k, 0] * x + w[k, 1] * y + w[k, 2] * z - lam[k])
+            acc += amp[k] * vexp(w[k, 0] * x + w[k, 1] * y + w[k, 2] * z - lam[k])
         out[n] = acc
 
 
@@ -184,7 +186,7 @@ def _grad_kernel(d, mu, lam, amp, dmu, dlam, damp, val, jac):  # pragma: no cove
             jac[n, p] = 0.0
         for k in range(lam.shape[0]):
             c = mu[k, 0] * x + mu[k, 1] * y + mu[k, 2] * z
-            g = np.exp(lam[k] * (c - 1.0))
+            g = vexp(lam[k] * (c - 1.0))
             ga = g * amp[k]
             acc += ga
             gc = ga * (c - 1.0)
@@ -218,8 +220,10 @@ class WeightedDirections:
     moments m_n = c_n (1, l_n) are stored so that, with E_kn = exp(lambda_k (mu_k . l_n - 1)),
     one product M = E m (K x 4) gives S = sum_k a_k M_k0 and every derivative:
         dS/da_k = M_k0,  dS/dlambda_k = a_k (mu_k . M_k,1: - M_k0),  dS/dmu_k = a_k lambda_k M_k,1:.
-    numpy's vectorized exp (SIMD) is ~6x faster than a scalar exp in a numba loop here, so the
-    lobe-major (K, N) layout is evaluated with whole-array operations. The directions carry a
+    The lobe-major (K, N) layout is evaluated with whole-array operations: the exponents by one
+    product, their exp by :func:`vector_math.exp_inplace` (a branch-free exp LLVM vectorizes:
+    numpy's float64 exp is SIMD only with AVX-512, and on AVX2 machines the libm exp made this
+    evaluation ~3x slower), the moments by a second product. The directions carry a
     fourth row of ones, so the exponent lambda_k mu_k . l_n - lambda_k is one (K, 4) x (4, N)
     product (no separate subtraction pass over K x N). (Storing the moments (4, N) would make E m
     2.7x faster again, but BLAS then sums in another order, and that last-bit change was enough
@@ -257,7 +261,7 @@ class WeightedDirections:
         w[:, :3] = mu * lam[:, None]
         w[:, 3] = -lam
         e = np.matmul(w, self.dirs_h, out=self._buffer)
-        return np.exp(e, out=e)  # exponent <= ~0 (mu . l <= 1): no overflow
+        return exp_inplace(e)  # exponent <= ~0 (mu . l <= 1): no overflow
 
     def total(self, lobes: Lobes) -> float:
         """S = sum_n c_n sum_k a_k exp(lambda_k (mu_k . l_n - 1))."""

@@ -1,0 +1,55 @@
+"""The branch-free exp of approxlab.vector_math against numpy's (libm's) exp."""
+
+import numpy as np
+import pytest
+
+from approxlab.vector_math import exp_inplace
+
+
+@pytest.mark.parametrize("lo, hi", [(-1.0, 1.0), (-60.0, 0.0), (-708.0, 709.7)])
+def test_exp_within_two_ulps_of_numpy(lo, hi):
+    x = np.random.default_rng(3).uniform(lo, hi, 1_000_000)
+    got = exp_inplace(x.copy())
+    ref = np.exp(x)
+    rel = np.abs(got - ref) / ref
+    # Cephes' peak error is 2.1e-16 and libm's < 1 ulp: their difference stays below 2 ulps.
+    assert rel.max() < 4.5e-16
+
+
+def test_exp_subnormal_range_and_boundaries():
+    x = np.random.default_rng(4).uniform(-745.2, -700.0, 200_000)
+    got = exp_inplace(x.copy())
+    ref = np.exp(x)
+    normal = ref >= np.finfo(np.float64).tiny
+    assert np.max(np.abs(got[normal] - ref[normal]) / ref[normal]) < 4.5e-16
+    # subnormal results: one rounding, so within one unit of the smallest subnormal
+    assert np.max(np.abs(got[~normal] - ref[~normal])) <= 5e-324
+
+
+def test_exp_special_values_match_numpy():
+    x = np.array(
+        [np.nan, np.inf, -np.inf, 0.0, -0.0, 709.78, 709.79, 710.0, 1e300, -745.13, -745.14, -746.0,
+         -1e300, 1e-300, -1e-300, 1.0]
+    )  # fmt: skip
+    with np.errstate(over="ignore"):
+        ref = np.exp(x)
+    got = exp_inplace(x.copy())
+    np.testing.assert_array_equal(np.isnan(got), np.isnan(ref))
+    finite = ~np.isnan(ref)
+    np.testing.assert_allclose(got[finite], ref[finite], rtol=4.5e-16, atol=0.0)
+
+
+def test_parallel_kernel_is_the_serial_one():
+    x = np.random.default_rng(5).uniform(-30.0, 5.0, (7, 1001))
+    np.testing.assert_array_equal(exp_inplace(x.copy(), parallel=True), exp_inplace(x.copy()))
+
+
+def test_exp_inplace_rejects_arrays_it_cannot_overwrite():
+    with pytest.raises(ValueError) as err:
+        exp_inplace(np.zeros(4, dtype=np.float32))
+    assert str(err.value) == (
+        "The 'values' of exp_inplace must be a C-contiguous float64 array; got dtype float32, "
+        "C-contiguous True."
+    )
+    with pytest.raises(ValueError, match="C-contiguous False"):
+        exp_inplace(np.zeros((4, 4))[:, ::2])
