@@ -51,12 +51,14 @@ def sincos_2pi(u):  # pragma: no cover - compiled
     )  # fmt: skip
     c = 1.0 - 0.5 * z + z * z * c
     # Quadrant k: (sin, cos) of x + k pi / 2 is (s, c), (c, -s), (-s, -c), (-c, s), written as
-    # selects (no branches or switch), so that loops calling this vectorize.
-    k = int(q) & 3
-    odd = (k & 1) == 1
+    # selects (no branches or switch), so that loops calling this vectorize. k = q mod 4 is
+    # taken in floating point (exact for integral q): AVX2 has no packed float-to-int64
+    # conversion, so int(q) & 3 made LLVM convert lane by lane.
+    k = q - 4.0 * np.floor(0.25 * q)
+    odd = (k == 1.0) | (k == 3.0)
     sa = c if odd else s
     ca = s if odd else c
-    return (-sa if k >= 2 else sa), (-ca if (k == 1) | (k == 2) else ca)
+    return (-sa if k >= 2.0 else sa), (-ca if (k == 1.0) | (k == 2.0) else ca)
 
 
 @njit(cache=True, inline="always")

@@ -150,7 +150,26 @@ def _owen_reversed(x_reversed, seed):  # pragma: no cover - compiled
     x = (x ^ (x * 0xB82F1E52)) & m
     x = (x ^ (x * 0xC7AFE638)) & m
     x = (x ^ (x * 0x8D22F6E6)) & m
-    return float(_reverse32(x)) * _INV_2_32
+    return _u32_to_float(_reverse32(x)) * _INV_2_32
+
+
+@intrinsic
+def _float_from_bits(typingctx, bits):  # pragma: no cover - compiled
+    """The float64 whose IEEE bits are the int64 ``bits`` (a bitcast: no conversion)."""
+    if not isinstance(bits, types.Integer) or bits.bitwidth != 64:
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.DoubleType())
+
+    return types.float64(bits), codegen
+
+
+@njit(cache=True, inline="always")
+def _u32_to_float(x):  # pragma: no cover - compiled
+    """float(x) for 0 <= x < 2^32, exactly: x in the mantissa of 2^52 (bits 0x433...), minus
+    2^52. AVX2 has no packed int64-to-float64 conversion; this is an OR and a subtraction."""
+    return _float_from_bits(x | 0x4330000000000000) - 4503599627370496.0
 
 
 @njit(cache=True, inline="always")
@@ -325,7 +344,7 @@ def _bsdf_stage(buf, n, R, vx, vy, vz, alpha, a2, qv, separable, h, w):  # pragm
         tap = _tap_values(eu, ev, h, w)
         for q in range(_TAPS):
             buf[(_B_TAP + q) * _BATCH + t] = tap[q]
-        buf[_B_TEX * _BATCH + t] = min(int(ev * h), h - 1) * w + min(int(eu * w), w - 1)
+        buf[_B_TEX * _BATCH + t] = _texel_index(eu, ev, h, w)
 
 
 @njit(cache=True, inline="always")
@@ -472,28 +491,31 @@ def _prefetch(typingctx, arr, flat):  # pragma: no cover - compiled
 
 
 @njit(cache=True, inline="always")
-def _taps(u, v, h, w):  # pragma: no cover - compiled
-    """EnvMap.lookup's bilinear taps at (u, v): rows i0, i1, columns j0, j1 and the fractions
-    (fx, fy); between texel centres, periodic in u, clamped in v."""
-    x = u * w - 0.5
-    y = min(max(v * h - 0.5, 0.0), h - 1.0)
+def _tap_values(u, v, h, w):  # pragma: no cover - compiled
+    """The _TAPS rows of (u, v): EnvMap.lookup's bilinear taps (between texel centres, periodic
+    in u, clamped in v) as the flat texel index of the first, the steps to the next row and
+    column, and the fractions (fx, fy). Arithmetic only, so the direction stages compute them
+    vectorized and the lookups only load. (The stages store them: an inlined helper that
+    stores into the block buffer itself stops LLVM from vectorizing the loop.) All in floating
+    point, every value an exact integer: AVX2 has no packed conversion between float64 and
+    int64, and int() here made LLVM convert lane by lane."""
+    wf, hf = float(w), float(h)
+    x = u * wf - 0.5
+    y = min(max(v * hf - 0.5, 0.0), hf - 1.0)
     x0 = np.floor(x)
-    y0 = min(np.floor(y), float(max(h - 2, 0)))  # a float bound: a mixed min does not vectorize
-    i0 = int(y0)
-    j0 = int(x0)
-    j0 = j0 + w if j0 < 0 else j0  # x >= -0.5, so x0 >= -1
-    j1 = j0 + 1
-    return i0, min(i0 + 1, h - 1), j0, 0 if j1 >= w else j1, x - x0, y - y0
+    y0 = min(np.floor(y), max(hf - 2.0, 0.0))
+    j0 = x0 + wf if x0 < 0.0 else x0  # x >= -0.5, so x0 >= -1
+    di = wf if y0 + 1.0 <= hf - 1.0 else 0.0  # row i0 + 1, clamped to the last row
+    dj = -j0 if j0 + 1.0 >= wf else 1.0  # column j0 + 1, periodic
+    return y0 * wf + j0, di, dj, x - x0, y - y0
 
 
 @njit(cache=True, inline="always")
-def _tap_values(u, v, h, w):  # pragma: no cover - compiled
-    """The _TAPS rows of (u, v): the taps as flat texel indices (the first, the steps to the
-    next row and column) and the fractions. Arithmetic only, so the direction stages compute
-    them vectorized and the lookups only load. (The stages store them: an inlined helper that
-    stores into the block buffer itself stops LLVM from vectorizing the loop.)"""
-    i0, i1, j0, j1, fx, fy = _taps(u, v, h, w)
-    return float(i0 * w + j0), float((i1 - i0) * w), float(j1 - j0), fx, fy  # all exact
+def _texel_index(u, v, h, w):  # pragma: no cover - compiled
+    """Flat index (as a float) of the texel holding (u, v) in [0, 1]^2 (EnvSampler._texel_of):
+    floor, not int(), for the reason of _tap_values."""
+    wf, hf = float(w), float(h)
+    return min(np.floor(v * hf), hf - 1.0) * wf + min(np.floor(u * wf), wf - 1.0)
 
 
 @njit(cache=True, error_model="numpy")
