@@ -148,6 +148,83 @@ def _ltc_density(inv, inv_det, lx, ly, lz):
     return max(oz, 0.0) * inv_det * INV_PI / (r2 * r2)
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _ggx_select(vx, vy, vz, lx, ly, lz, alpha, a2, lambda_v):  # pragma: no cover - compiled
+    # ggx_eval for v.z > 0 with its early returns as selects (so that a loop over it
+    # vectorizes) and Lambda(v) passed in: the same operations in the same order, so the same
+    # bits wherever ggx_eval returns a value (the divisions by zero it skips give inf/NaN
+    # here, in lanes the selects then discard).
+    hx, hy, hz = vx + lx, vy + ly, vz + lz
+    hn = math.sqrt(hx * hx + hy * hy + hz * hz)
+    hx, hy, hz = hx / hn, hy / hn, hz / hn
+    q = a2 * hz * hz + hx * hx + hy * hy
+    d = a2 / (math.pi * q * q)
+    vh = abs(vx * hx + vy * hy + vz * hz)
+    pdf = d * abs(hz) / (4.0 * vh)
+    pdf = pdf if vh > 0.0 else 0.0
+    c2 = lz * lz
+    lambda_l = 0.5 * (-1.0 + math.sqrt(1.0 + alpha * alpha * (1.0 - c2) / c2))
+    lambda_l = 0.0 if lz >= 1.0 else lambda_l
+    f = d * (1.0 / (1.0 + lambda_v + lambda_l)) / (4.0 * vz)
+    f = f if lz > 0.0 else 0.0
+    live = hn != 0.0
+    return (f if live else 0.0), (pdf if live else 0.0)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _ltc_sample_term(
+    m, inv_det, bx, by, bz, magnitude, vx, vz, alpha, a2, lambda_v, live
+):  # pragma: no cover
+    # (|f - g|, pdf_ltc + pdf_ref) at the LTC sample w = normalize(M b).
+    wx = m[0, 0] * bx + m[0, 2] * bz
+    wy = m[1, 1] * by
+    wz = m[2, 0] * bx + m[2, 2] * bz
+    ln = math.sqrt(wx * wx + wy * wy + wz * wz)
+    d_ltc = bz * ln * ln * ln * inv_det * INV_PI
+    fr, pr = _ggx_select(vx, 0.0, vz, wx / ln, wy / ln, wz / ln, alpha, a2, lambda_v)
+    fr = fr if live else 0.0
+    pr = pr if live else 0.0
+    return abs(fr - magnitude * d_ltc), d_ltc + pr
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _ref_sample_term(inv, inv_det, lx, ly, lz, f, pdf, magnitude):  # pragma: no cover - compiled
+    # (|f - g|, pdf_ltc + pdf_ref) at a reference sample (cached f and pdf).
+    d_ltc = _ltc_density(inv, inv_det, lx, ly, lz)
+    return abs(f - magnitude * d_ltc), d_ltc + pdf
+
+
+@njit(cache=True, error_model="numpy")
+def _resampled_terms(m, magnitude, base, bdirs, bf, bpdf, vx, vz, alpha, power, out):
+    # The terms |f - g|^power / (pdf_ltc + pdf_ref) of error_resampled, 0 where the
+    # denominator is not positive: branch-free loops that LLVM vectorizes. The cube has its
+    # own loops: a run-time power inside the loop (_pow) keeps LLVM from vectorizing it.
+    inv, det = _inv_det(m)
+    inv_det = 1.0 / abs(det)
+    a2 = alpha * alpha
+    live = vz > 0.0  # ggx_eval returns (0, 0) for every direction otherwise
+    lambda_v = _lambda(alpha, vz) if live else 0.0
+    nl = base.shape[0]
+    if power == 3:
+        for i in range(nl):
+            a, den = _ltc_sample_term(m, inv_det, base[i, 0], base[i, 1], base[i, 2],
+                                      magnitude, vx, vz, alpha, a2, lambda_v, live)  # fmt: skip
+            out[i] = a * a * a / den if den > 0.0 else 0.0
+        for i in range(bf.shape[0]):
+            a, den = _ref_sample_term(inv, inv_det, bdirs[i, 0], bdirs[i, 1], bdirs[i, 2],
+                                      bf[i], bpdf[i], magnitude)  # fmt: skip
+            out[nl + i] = a * a * a / den if den > 0.0 else 0.0
+        return
+    for i in range(nl):
+        a, den = _ltc_sample_term(m, inv_det, base[i, 0], base[i, 1], base[i, 2],
+                                  magnitude, vx, vz, alpha, a2, lambda_v, live)  # fmt: skip
+        out[i] = _pow(a, power) / den if den > 0.0 else 0.0
+    for i in range(bf.shape[0]):
+        a, den = _ref_sample_term(inv, inv_det, bdirs[i, 0], bdirs[i, 1], bdirs[i, 2],
+                                  bf[i], bpdf[i], magnitude)  # fmt: skip
+        out[nl + i] = _pow(a, power) / den if den > 0.0 else 0.0
+
+
 @njit(cache=True)
 def error_resampled(m, magnitude, base, bdirs, bf, bpdf, vx, vz, alpha, power):
     """int |f - g|^power, g = magnitude D_M, by the balance heuristic over LTC samples drawn
@@ -156,27 +233,16 @@ def error_resampled(m, magnitude, base, bdirs, bf, bpdf, vx, vz, alpha, power):
     LTC samples are w = normalize(M b) for the cosine directions ``base``; there
     D_M(w) = b.z |M b|^3 / (pi det M), and the reference is evaluated at w on every call.
     The reference samples carry cached f and pdf. Estimator: the sum over both sets of
-    |f - g|^p / (pdf_ltc + pdf_ref), divided by the per-set count N.
+    |f - g|^power / (pdf_ltc + pdf_ref), divided by the per-set count N.
+
+    The terms are computed by vectorized loops (_resampled_terms) and summed here in sample
+    order, so the sum is the one term-by-term loop's, bit for bit (a skipped term is a 0 added).
     """
-    inv, det = _inv_det(m)
-    inv_det = 1.0 / abs(det)
+    terms = np.empty(base.shape[0] + bf.shape[0])
+    _resampled_terms(m, magnitude, base, bdirs, bf, bpdf, vx, vz, alpha, power, terms)
     total = 0.0
-    for i in range(base.shape[0]):
-        bx, by, bz = base[i, 0], base[i, 1], base[i, 2]
-        wx = m[0, 0] * bx + m[0, 2] * bz
-        wy = m[1, 1] * by
-        wz = m[2, 0] * bx + m[2, 2] * bz
-        ln = math.sqrt(wx * wx + wy * wy + wz * wz)
-        d_ltc = bz * ln * ln * ln * inv_det * INV_PI
-        fr, pr = ggx_eval(vx, 0.0, vz, wx / ln, wy / ln, wz / ln, alpha)
-        den = d_ltc + pr
-        if den > 0.0:
-            total += _pow(abs(fr - magnitude * d_ltc), power) / den
-    for i in range(bf.shape[0]):
-        d_ltc = _ltc_density(inv, inv_det, bdirs[i, 0], bdirs[i, 1], bdirs[i, 2])
-        den = d_ltc + bpdf[i]
-        if den > 0.0:
-            total += _pow(abs(bf[i] - magnitude * d_ltc), power) / den
+    for i in range(terms.shape[0]):
+        total += terms[i]
     return total / bf.shape[0]
 
 
