@@ -531,6 +531,46 @@ def _prefetch_stage(buf, n, rec, row):  # pragma: no cover - compiled
         _prefetch(rec, 4 * (k + di + dj))
 
 
+@intrinsic
+def _bilinear_rgb(typingctx, rec, a, b, c, d, w00, w01, w10, w11):  # pragma: no cover
+    """w00 rec[a:a+3] + w01 rec[b:b+3] + w10 rec[c:c+3] + w11 rec[d:d+3] in float64, for
+    float32 texel records (4 floats each) at flat offsets a, b, c, d, as (r, g, b).
+
+    Written as vector IR: each record is one 16-byte load widened to four doubles
+    (vcvtps2pd) and the taps are summed left to right with packed FMAs. The scalar form took
+    twelve loads, conversions and FMAs per lookup, which LLVM does not combine since the
+    lookup loop, a gather per tap, does not vectorize on AVX2."""
+    if not (isinstance(rec, types.Array) and rec.dtype == types.float32):
+        return None
+    f64 = types.float64
+
+    def codegen(context, builder, signature, args):
+        data = context.make_array(signature.args[0])(context, builder, args[0]).data
+        v4f, v4d = ir.VectorType(ir.FloatType(), 4), ir.VectorType(ir.DoubleType(), 4)
+        fnty = ir.FunctionType(v4d, [v4d, v4d, v4d])
+        fma = cgutils.get_or_insert_function(builder.module, fnty, "llvm.fma.v4f64")
+
+        def tap(k):
+            ptr = builder.bitcast(builder.gep(data, [k]), v4f.as_pointer())
+            return builder.fpext(builder.load(ptr, align=4), v4d)
+
+        def splat(x):
+            v = builder.insert_element(ir.Constant(v4d, None), x, ir.IntType(32)(0))
+            return builder.shuffle_vector(
+                v, v, ir.Constant(ir.VectorType(ir.IntType(32), 4), [0] * 4)
+            )
+
+        acc = builder.fmul(splat(args[5]), tap(args[1]))
+        for k, wt in zip(args[2:5], args[6:9], strict=True):
+            acc = builder.call(fma, [splat(wt), tap(k), acc])
+        out = cgutils.get_null_value(context.get_value_type(signature.return_type))
+        for q in range(3):
+            out = builder.insert_value(out, builder.extract_element(acc, ir.IntType(32)(q)), q)
+        return out
+
+    return types.UniTuple(f64, 3)(rec, a, b, c, d, f64, f64, f64, f64), codegen
+
+
 @njit(cache=True, inline="always")
 def _lookup(buf, t, rec, row, weight, vdoth, use_f0, f0r, f0g, f0b):  # pragma: no cover
     """weight L (x Schlick's F(v.h) per channel), L being EnvMap.lookup from the flat texel
@@ -540,10 +580,7 @@ def _lookup(buf, t, rec, row, weight, vdoth, use_f0, f0r, f0g, f0b):  # pragma: 
     fx, fy = buf[(row + 3) * _BATCH + t], buf[(row + 4) * _BATCH + t]
     w00, w01 = (1.0 - fx) * (1.0 - fy), fx * (1.0 - fy)
     w10, w11 = (1.0 - fx) * fy, fx * fy
-    a, b, c, d = k, k + dj, k + di, k + di + dj
-    r = w00 * rec[a] + w01 * rec[b] + w10 * rec[c] + w11 * rec[d]
-    g = w00 * rec[a + 1] + w01 * rec[b + 1] + w10 * rec[c + 1] + w11 * rec[d + 1]
-    b = w00 * rec[a + 2] + w01 * rec[b + 2] + w10 * rec[c + 2] + w11 * rec[d + 2]
+    r, g, b = _bilinear_rgb(rec, k, k + dj, k + di, k + di + dj, w00, w01, w10, w11)
     if use_f0:
         m = 1.0 - min(max(vdoth, 0.0), 1.0)
         m5 = m * m * m * m * m
