@@ -50,6 +50,27 @@ def test_kernel_lobe_and_sampler_match_the_reference(alpha):
         np.testing.assert_allclose(samples, NDFSampler(alpha).sample(u[:, ::-1], v), atol=1e-12)
 
 
+@pytest.mark.parametrize("alpha", [1e-4, 0.01, 0.3, 1.0])
+def test_division_light_lobe_matches_ggx_eval(alpha):
+    # _ggx_at (the objective's vectorized lobe: the half vector unnormalized, tan^2 from the
+    # unnormalized direction) against ggx_eval, on unnormalized directions of both
+    # hemispheres, the pole and the horizon.
+    rng = np.random.default_rng(7)
+    w = np.concatenate([sobol_directions(4096, seed=3), [[0, 0, 1], [0.3, 0, 0], [0, 1e-9, 1]]])
+    w = w * rng.uniform(0.2, 5.0, (w.shape[0], 1))
+    a2 = alpha * alpha
+    for mu in (1.0, 0.6, 0.05):
+        v = np.array([np.sqrt(1 - mu * mu), 0.0, mu])
+        lam_v = K._lambda(alpha, mu)
+        for wx, wy, wz in w:
+            ln = np.sqrt(wx * wx + wy * wy + wz * wz)
+            want = K.ggx_eval(*v, wx / ln, wy / ln, wz / ln, alpha)
+            got = K._ggx_at(v[0], v[2], wx, wy, wz, 1.0 / ln, a2, lam_v)
+            # the two round differently (normalized or not); far off a sharp peak (alpha 1e-4,
+            # D ~ 1e-7) the difference reaches ~5e-14 relative
+            np.testing.assert_allclose(got, want, rtol=1e-12, atol=0.0)
+
+
 @pytest.mark.parametrize(
     ("a", "t", "params"),
     [(63, 20, (1.1, 1.0, 0.05)), (30, 45, (0.3, 0.25, -0.1)), (8, 60, (0.02, 0.015, 0.001))],

@@ -149,39 +149,40 @@ def _ltc_density(inv, inv_det, lx, ly, lz):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _ggx_select(vx, vy, vz, lx, ly, lz, alpha, a2, lambda_v):  # pragma: no cover - compiled
-    # ggx_eval for v.z > 0 with its early returns as selects (so that a loop over it
-    # vectorizes) and Lambda(v) passed in: the same operations in the same order, so the same
-    # bits wherever ggx_eval returns a value (the divisions by zero it skips give inf/NaN
-    # here, in lanes the selects then discard).
-    hx, hy, hz = vx + lx, vy + ly, vz + lz
-    hn = math.sqrt(hx * hx + hy * hy + hz * hz)
-    hx, hy, hz = hx / hn, hy / hn, hz / hn
+def _ggx_at(vx, vz, wx, wy, wz, rinv, a2, lambda_v):  # pragma: no cover - compiled
+    # ggx_eval(v, w / |w|) for v = (vx, 0, vz) with vz > 0 and rinv = 1 / |w|, in 4 divisions
+    # and 1 sqrt instead of 10 and 3, branch-free (its early returns are selects) so that a
+    # loop over it vectorizes. The half vector's length cancels: with H = v + l,
+    # Q = a^2 H.z^2 + H.x^2 + H.y^2, D = a^2 |H|^4 / (pi Q^2) and pdf = D |H.z| / (4 |v.H|);
+    # Lambda(l) takes tan^2 theta_l = (w.x^2 + w.y^2) / w.z^2 (no normalization, and 0 at the
+    # pole, where ggx_eval's Lambda returns 0); f = D / (4 v.z (1 + Lambda(v) + Lambda(l))).
+    # Within ~1e-15 relative of ggx_eval (tests/test_cases_ltc.py).
+    lx, ly, lz = wx * rinv, wy * rinv, wz * rinv
+    hx, hy, hz = vx + lx, ly, vz + lz
+    h2 = hx * hx + hy * hy + hz * hz
     q = a2 * hz * hz + hx * hx + hy * hy
-    d = a2 / (math.pi * q * q)
-    vh = abs(vx * hx + vy * hy + vz * hz)
+    d = a2 * h2 * h2 / (math.pi * q * q)
+    vh = abs(vx * hx + vz * hz)
     pdf = d * abs(hz) / (4.0 * vh)
     pdf = pdf if vh > 0.0 else 0.0
-    c2 = lz * lz
-    lambda_l = 0.5 * (-1.0 + math.sqrt(1.0 + alpha * alpha * (1.0 - c2) / c2))
-    lambda_l = 0.0 if lz >= 1.0 else lambda_l
-    f = d * (1.0 / (1.0 + lambda_v + lambda_l)) / (4.0 * vz)
-    f = f if lz > 0.0 else 0.0
-    live = hn != 0.0
+    lambda_l = 0.5 * (-1.0 + math.sqrt(1.0 + a2 * (wx * wx + wy * wy) / (wz * wz)))
+    f = d / (4.0 * vz * (1.0 + lambda_v + lambda_l))
+    f = f if wz > 0.0 else 0.0
+    live = h2 > 0.0
     return (f if live else 0.0), (pdf if live else 0.0)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _ltc_sample_term(
-    m, inv_det, bx, by, bz, magnitude, vx, vz, alpha, a2, lambda_v, live
-):  # pragma: no cover
+    m, inv_det, bx, by, bz, magnitude, vx, vz, a2, lambda_v, live
+):  # pragma: no cover - compiled
     # (|f - g|, pdf_ltc + pdf_ref) at the LTC sample w = normalize(M b).
     wx = m[0, 0] * bx + m[0, 2] * bz
     wy = m[1, 1] * by
     wz = m[2, 0] * bx + m[2, 2] * bz
     ln = math.sqrt(wx * wx + wy * wy + wz * wz)
     d_ltc = bz * ln * ln * ln * inv_det * INV_PI
-    fr, pr = _ggx_select(vx, 0.0, vz, wx / ln, wy / ln, wz / ln, alpha, a2, lambda_v)
+    fr, pr = _ggx_at(vx, vz, wx, wy, wz, 1.0 / ln, a2, lambda_v)
     fr = fr if live else 0.0
     pr = pr if live else 0.0
     return abs(fr - magnitude * d_ltc), d_ltc + pr
@@ -208,7 +209,7 @@ def _resampled_terms(m, magnitude, base, bdirs, bf, bpdf, vx, vz, alpha, power, 
     if power == 3:
         for i in range(nl):
             a, den = _ltc_sample_term(m, inv_det, base[i, 0], base[i, 1], base[i, 2],
-                                      magnitude, vx, vz, alpha, a2, lambda_v, live)  # fmt: skip
+                                      magnitude, vx, vz, a2, lambda_v, live)  # fmt: skip
             out[i] = a * a * a / den if den > 0.0 else 0.0
         for i in range(bf.shape[0]):
             a, den = _ref_sample_term(inv, inv_det, bdirs[i, 0], bdirs[i, 1], bdirs[i, 2],
@@ -217,7 +218,7 @@ def _resampled_terms(m, magnitude, base, bdirs, bf, bpdf, vx, vz, alpha, power, 
         return
     for i in range(nl):
         a, den = _ltc_sample_term(m, inv_det, base[i, 0], base[i, 1], base[i, 2],
-                                  magnitude, vx, vz, alpha, a2, lambda_v, live)  # fmt: skip
+                                  magnitude, vx, vz, a2, lambda_v, live)  # fmt: skip
         out[i] = _pow(a, power) / den if den > 0.0 else 0.0
     for i in range(bf.shape[0]):
         a, den = _ref_sample_term(inv, inv_det, bdirs[i, 0], bdirs[i, 1], bdirs[i, 2],
@@ -235,8 +236,8 @@ def error_resampled(m, magnitude, base, bdirs, bf, bpdf, vx, vz, alpha, power):
     The reference samples carry cached f and pdf. Estimator: the sum over both sets of
     |f - g|^power / (pdf_ltc + pdf_ref), divided by the per-set count N.
 
-    The terms are computed by vectorized loops (_resampled_terms) and summed here in sample
-    order, so the sum is the one term-by-term loop's, bit for bit (a skipped term is a 0 added).
+    The terms are computed by vectorized loops (_resampled_terms, with the lobe in fewer
+    divisions: _ggx_at) and summed here in sample order.
     """
     terms = np.empty(base.shape[0] + bf.shape[0])
     _resampled_terms(m, magnitude, base, bdirs, bf, bpdf, vx, vz, alpha, power, terms)
