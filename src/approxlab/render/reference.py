@@ -202,7 +202,9 @@ _E_RATIO, _E_PDF, _E_VH, _E_TAP, _E_TEX = 13, 14, 15, 16, 16 + _TAPS
 # and column (the column row also holds guide ranges during the search, _E_HI their ends).
 _E_CT, _E_U, _E_PE, _E_ROW, _E_COL, _E_HI = range(22, 28)
 _Y = 28  # rows 28-30: the sample's estimate Y, per RGB channel
-_ROWS = 31
+# Rows 31-36: per lane, the pixel's running sums of Y and Y^2 per channel (_accumulate_stage).
+_S1, _S2 = 31, 34
+_ROWS = 37
 
 
 @njit(cache=True, error_model="numpy")
@@ -622,6 +624,18 @@ def _shade_stage(buf, n, rec, heuristic, use_f0, f0r, f0g, f0b):  # pragma: no c
         buf[(_Y + 2) * _BATCH + t] = b
 
 
+@njit(cache=True, error_model="numpy")
+def _accumulate_stage(buf, n):  # pragma: no cover - compiled
+    """Rows _S1, _S2 += Y, Y^2, lane by lane: vectorized sums, where one running sum per
+    channel was a chain of dependent additions (~30 cycles per sample). The kernel adds the
+    lanes up once per pixel."""
+    for c in range(3):
+        for t in range(min(n, _BATCH)):
+            y = buf[(_Y + c) * _BATCH + t]
+            buf[(_S1 + c) * _BATCH + t] += y
+            buf[(_S2 + c) * _BATCH + t] += y * y
+
+
 @njit(cache=True, parallel=True, error_model="numpy")
 def _reference_kernel(
     frames, views, pixels, alpha, f0, use_f0, separable, rec, texel_pdf, row_cdf, col_cdf,
@@ -639,8 +653,7 @@ def _reference_kernel(
         seeds = np.empty(4, np.int64)
         _pixel_seeds(seed, pixels[p], seeds)
         buf = np.empty(_ROWS * _BATCH)
-        s1 = np.zeros(3)
-        s2 = np.zeros(3)
+        buf[_S1 * _BATCH :] = 0.0
         spp_here = spp if vz > 0.0 else 0
         for k0 in range(0, spp_here, _BATCH):
             n = min(_BATCH, spp - k0)
@@ -653,20 +666,20 @@ def _reference_kernel(
                 _emitter_stage(buf, n, R, vx, vy, vz, a2, qv, separable, h, w)
                 _prefetch_stage(buf, n, rec, _E_TAP)
             _shade_stage(buf, n, rec, heuristic, use_f0, f0[0], f0[1], f0[2])
-            for c in range(3):
-                for t in range(min(n, _BATCH)):
-                    y = buf[(_Y + c) * _BATCH + t]
-                    s1[c] += y
-                    s2[c] += y * y
+            _accumulate_stage(buf, n)
         for c in range(3):
             if vz <= 0.0:
                 mean[p, c] = 0.0
                 var[p, c] = 0.0
                 continue
-            m = s1[c] / spp
+            s1, s2 = 0.0, 0.0
+            for t in range(_BATCH):
+                s1 += buf[(_S1 + c) * _BATCH + t]
+                s2 += buf[(_S2 + c) * _BATCH + t]
+            m = s1 / spp
             mean[p, c] = m
             if spp > 1:
-                var[p, c] = max(0.0, s2[c] - spp * m * m) / ((spp - 1.0) * spp)
+                var[p, c] = max(0.0, s2 - spp * m * m) / ((spp - 1.0) * spp)
             else:
                 var[p, c] = np.inf
 
