@@ -5,7 +5,8 @@ import pytest
 
 from approxlab.errors import ApproxlabError
 from approxlab.models import CombinedMultiLobe, IndependentMultiLobe, lobe_width
-from approxlab.sphere import view_direction
+from approxlab.models.sg import SGMixture
+from approxlab.sphere import sobol_directions, view_direction
 
 
 def _random_in_bounds(model, rng, count=200, **context):
@@ -198,3 +199,62 @@ def test_plane_symmetric_claim_holds_for_random_parameters(lobes, amplitude, art
         x = lo + rng.random(lo.size) * (np.minimum(hi, lo + 60.0) - lo)
         np.testing.assert_array_equal(model.eval(x, dirs), model.eval(x, mirror))
         np.testing.assert_array_equal(model.eval_grad(x, dirs)[1], model.eval_grad(x, mirror)[1])
+
+
+def _variant(lobes, amplitude, artifact_free):
+    albedo = 0.8 if amplitude == "equal-energy" else None
+    return CombinedMultiLobe(lobes, amplitude=amplitude, artifact_free=artifact_free, albedo=albedo)
+
+
+@pytest.mark.parametrize("lobes", range(1, 9))
+@pytest.mark.parametrize("amplitude", ["equal-energy", "free"])
+@pytest.mark.parametrize("artifact_free", [False, True])
+def test_compiled_terms_match_the_generic_numpy_path(lobes, amplitude, artifact_free):
+    """The compiled cross term, Gram sum and chain rules (combined_kernels.terms_kernel) against
+    SGMixture's numpy path on the same lobes (a matrix product, sg_gram, einsum chain rules):
+    equal up to summation order. The gradients' tolerances are wider than the values': d gram /
+    d base is 0 up to the rounding of terms ~1e3 x the gradient, and d cross / d base sums
+    c_n l_x terms that cancel, so both show the order of the sums (measured up to 6e-12 and
+    2.3e-12 of the gradients' norms)."""
+    model = _variant(lobes, amplitude, artifact_free)
+    dirs = sobol_directions(3000, seed=5)
+    dirs[:, 1] = np.abs(dirs[:, 1])
+    c = np.random.default_rng(2).random(3000) * np.exp(30.0 * (dirs[:, 2] - 1.0))
+    prepared = model.prepare_weighted(dirs, c)
+    rng = np.random.default_rng(lobes)
+    context = {"alpha": 0.2, "view": view_direction(0.6)}
+    for x in _random_in_bounds(model, rng, count=20, **context):
+        cross, gram, dcross, dgram = model.cross_and_gram_grad(x, prepared)
+        ref_cross, ref_gram, ref_dcross, ref_dgram = SGMixture.cross_and_gram_grad(
+            model, x, prepared
+        )
+        assert cross == pytest.approx(ref_cross, rel=1e-12)
+        assert gram == pytest.approx(ref_gram, rel=1e-13)
+        assert np.max(np.abs(dcross - ref_dcross)) <= 1e-11 * np.max(np.abs(ref_dcross))
+        assert np.max(np.abs(dgram - ref_dgram)) <= 2e-11 * np.max(np.abs(ref_dgram))
+        # every cross/Gram entry point is the one compiled call: equal to the last bit
+        assert model.cross_and_gram(x, prepared) == (cross, gram)
+        assert model.weighted_sum_grad(x, prepared)[0] == cross
+        np.testing.assert_array_equal(model.integral_squared_grad(x), dgram)
+
+
+@pytest.mark.parametrize("lobes", [1, 2, 3, 5])
+@pytest.mark.parametrize("amplitude", ["equal-energy", "free"])
+@pytest.mark.parametrize("artifact_free", [False, True])
+def test_compiled_lobe_jacobian_matches_central_differences(lobes, amplitude, artifact_free):
+    model = _variant(lobes, amplitude, artifact_free)
+    rng = np.random.default_rng(10 + lobes)
+    for x in _random_in_bounds(model, rng, count=5, alpha=0.3, view=view_direction(0.5)):
+        x = np.clip(x, 1e-3, None)  # central differences stay inside the domain
+        _, jac = model.lobes_jacobian(x)
+        for j in range(x.size):
+            h = 1e-6 * max(abs(x[j]), 1.0)
+            up, down = x.copy(), x.copy()
+            up[j] += h
+            down[j] -= h
+            plus, minus = model.lobes(up), model.lobes(down)
+            for got, a, b in zip(jac, plus, minus, strict=True):
+                fd = (a - b) / (2.0 * h)
+                np.testing.assert_allclose(
+                    got[..., j], fd, rtol=1e-6, atol=1e-7 * np.abs(fd).max() + 1e-12
+                )

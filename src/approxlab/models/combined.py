@@ -42,7 +42,17 @@ from .base import (
     mirror_angle,
     sharpness_bounds,
 )
-from .sg import FOUR_PI, Lobes, LobesJacobian, SGMixture
+from .combined_kernels import (
+    ARTIFACT_FREE,
+    FREE,
+    PEAK,
+    SHARPNESS,
+    SPREAD,
+    WIDTH,
+    lobes_kernel,
+    terms_kernel,
+)
+from .sg import FOUR_PI, Lobes, LobesJacobian, SGMixture, WeightedDirections
 
 AMPLITUDE_MODES = ("equal-energy", "free")
 #: Bounds on the envelope width (lobe-index units): at 0.25 neighbours get exp(-8) of the peak,
@@ -87,6 +97,15 @@ class CombinedMultiLobe(SGMixture):
             names.append("width")
         self.param_names = tuple(names)
         self._index = {n: i for i, n in enumerate(names)}
+        layout = np.full(6, -1, dtype=np.int64)  # the kernels' view of the variant
+        layout[SPREAD] = self._index.get("spread_fraction" if artifact_free else "spread", -1)
+        layout[SHARPNESS] = self._index["sharpness"]
+        layout[PEAK] = self._index.get("peak", -1)
+        layout[WIDTH] = self._index.get("width", -1)
+        layout[ARTIFACT_FREE] = int(artifact_free)
+        layout[FREE] = int(self.amplitude == "free")
+        self._layout = layout
+        self._no_dirs = WeightedDirections(np.empty((0, 3)), np.empty(0))
 
     def __repr__(self) -> str:
         return (
@@ -180,52 +199,86 @@ class CombinedMultiLobe(SGMixture):
     def lobes(self, params: np.ndarray) -> Lobes:
         return self.lobes_jacobian(params, jacobian=False)[0]
 
+    def _checked(self, params: np.ndarray) -> np.ndarray:
+        """params as a float64 vector of the right length, with the albedo an equal-energy model
+        needs; the kernels check the values (see :meth:`_reject`)."""
+        p = np.asarray(params, dtype=np.float64)
+        if p.shape != (len(self.param_names),):
+            self._params(p)  # raises, naming the expected parameters
+        if self.amplitude == "equal-energy":
+            self._target()  # raises without an albedo
+        return p
+
+    def _reject(self, p: np.ndarray) -> None:
+        """Raise the error for a parameter vector the kernels rejected: the Python checks (too
+        slow for every evaluation) word it."""
+        self._unpack(self._params(p))
+        raise AssertionError(f"{self.name}: the kernels rejected parameters {p!r} that are valid")
+
+    def _albedo_or_nan(self) -> float:
+        return np.nan if self.albedo is None else float(self.albedo)
+
     def lobes_jacobian(
         self, params: np.ndarray, *, jacobian: bool = True
     ) -> tuple[Lobes, LobesJacobian | None]:
-        """The lobes and, unless ``jacobian`` is False, their derivatives w.r.t. params."""
-        v = self._unpack(np.asarray(params, dtype=np.float64))
-        lam = v["sharpness"]
-        beta = v["base"] + self.offsets * v["spread"]
-        sb, cb = np.sin(beta), np.cos(beta)
-        axes = np.zeros((self.count, 3))  # filled, not stacked: this runs at every evaluation
-        axes[:, 0] = -sb
-        axes[:, 2] = cb
-        w, dw = self._envelope(v["width"])
-        if self.amplitude == "free":
-            scale = v["peak"]
-        else:
-            e, de = exprel(2.0 * lam)
-            scale = self._target() / (FOUR_PI * e * w.sum())
-        lobes = Lobes(axes, np.full(self.count, lam), scale * w)
-        if not jacobian:
-            return lobes, None
-        idx = self._index
-        n = len(self.param_names)
-        dbeta = np.zeros((self.count, n))  # d beta_k / d params
-        dbeta[:, idx["base"]] = 1.0
-        if self.count >= 2:
-            if self.artifact_free:
-                dbeta[:, idx["spread_fraction"]] = self.offsets * float(lobe_width(lam))
-                dbeta[:, idx["sharpness"]] = self.offsets * v["fraction"] * (-0.5) * lam**-1.5
-            else:
-                dbeta[:, idx["spread"]] = self.offsets
-        dmu = np.zeros((self.count, 3, n))  # d axis / d beta = (-cos beta, 0, -sin beta)
-        dmu[:, 0, :] = -cb[:, None] * dbeta
-        dmu[:, 2, :] = -sb[:, None] * dbeta
-        dlam = np.zeros((self.count, n))
-        dlam[:, idx["sharpness"]] = 1.0
-        damp = np.zeros((self.count, n))
-        if self.amplitude == "free":
-            damp[:, idx["peak"]] = w
-            if self.count >= 3:
-                damp[:, idx["width"]] = scale * dw
-        else:
-            # A = E / (4 pi e(2 lambda) W): dA/dlambda = -2 A e'/e, dA/dwidth = -A (dW/dwidth) / W
-            damp[:, idx["sharpness"]] = -2.0 * scale * de / e * w
-            if self.count >= 3:
-                damp[:, idx["width"]] = scale * dw - scale * dw.sum() / w.sum() * w
-        return lobes, LobesJacobian(dmu, dlam, damp)
+        """The lobes and, unless ``jacobian`` is False, their derivatives w.r.t. params
+        (compiled: ``combined_kernels.lobes_kernel``)."""
+        p = self._checked(params)
+        k, n = self.count, len(self.param_names) if jacobian else 0
+        mu, lam, amp = np.empty((k, 3)), np.empty(k), np.empty(k)
+        dmu, dlam, damp = np.empty((k, 3, n)), np.empty((k, n)), np.empty((k, n))
+        args = (p, self._layout, self._albedo_or_nan(), self.offsets)
+        if not lobes_kernel(*args, mu, lam, amp, dmu, dlam, damp, jacobian):
+            self._reject(p)
+        lobes = Lobes(mu, lam, amp)
+        return (lobes, LobesJacobian(dmu, dlam, damp)) if jacobian else (lobes, None)
+
+    def _terms(
+        self, params: np.ndarray, prepared: WeightedDirections | None, gradient: bool
+    ) -> tuple[float, float, np.ndarray, np.ndarray]:
+        """(cross, gram, d cross, d gram) from one compiled call (``terms_kernel``); the gradients
+        are left unfilled unless ``gradient``. Every cross/Gram method below uses it, so that
+        they agree to the last bit (the objective compares values from several of them)."""
+        p = self._checked(params)
+        prepared = self._no_dirs if prepared is None else prepared
+        out, dcross, dgram = np.empty(2), np.empty(p.shape[0]), np.empty(p.shape[0])
+        args = (p, self._layout, self._albedo_or_nan(), self.offsets)
+        if not terms_kernel(*args, prepared.dirs_h, prepared.moments, gradient, out, dcross, dgram):
+            self._reject(p)
+        return float(out[0]), float(out[1]), dcross, dgram
+
+    def integral_squared(self, params: np.ndarray) -> float:
+        """Integral of the model squared over the sphere (Gram sum of SG inner products)."""
+        return self._terms(params, None, False)[1]
+
+    def integral_squared_grad(self, params: np.ndarray) -> np.ndarray:
+        """Gradient of :meth:`integral_squared` w.r.t. params, (P,)."""
+        return self._terms(params, None, True)[3]
+
+    def weighted_sum(self, params: np.ndarray, prepared: WeightedDirections) -> float:
+        """sum_n c_n g(l_n) over the prepared directions (the cross term of an L2 objective)."""
+        return self._terms(params, prepared, False)[0]
+
+    def weighted_sum_grad(
+        self, params: np.ndarray, prepared: WeightedDirections
+    ) -> tuple[float, np.ndarray]:
+        """:meth:`weighted_sum` and its gradient w.r.t. params, (P,)."""
+        cross, _, dcross, _ = self._terms(params, prepared, True)
+        return cross, dcross
+
+    def cross_and_gram(
+        self, params: np.ndarray, prepared: WeightedDirections
+    ) -> tuple[float, float]:
+        """(:meth:`weighted_sum`, :meth:`integral_squared`) from one compiled call."""
+        cross, gram, _, _ = self._terms(params, prepared, False)
+        return cross, gram
+
+    def cross_and_gram_grad(
+        self, params: np.ndarray, prepared: WeightedDirections
+    ) -> tuple[float, float, np.ndarray, np.ndarray]:
+        """(cross, gram, d cross / d params, d gram / d params) from one compiled call: the
+        objective's hot path (numpy's small-array calls cost ~2x the sums over directions)."""
+        return self._terms(params, prepared, True)
 
     def default_bounds(self, **context) -> list[tuple[float, float]]:
         """base in [-pi/2, pi/2]; spread in [0, pi / (K - 1)] (the row spans at most a half

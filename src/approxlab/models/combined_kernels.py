@@ -1,0 +1,224 @@
+"""Compiled kernels of :class:`~approxlab.models.combined.CombinedMultiLobe`.
+
+One objective evaluation of the combined model is a handful of tiny array operations (the K
+lobes and their Jacobian from 3-5 parameters, the chain rules) around two sums over the fixed
+directions; as numpy calls, the small operations cost ~2x the sums. Here the lobes and their
+Jacobian (:func:`lobes_kernel`) and everything an L2 objective needs from them
+(:func:`terms_kernel`: the cross term over prepared directions, the Gram sum, both chained to the
+parameters) are compiled code, called once per evaluation.
+
+Summation order (no fast-math flags: every result is IEEE-deterministic): the cross term sums each
+lobe's exp(lambda_k (mu_k . l_n - 1)) c_n (1, l_n) over n in blocks of ``BLOCK`` directions, the
+block sums added in block order (a two-level sum, not a matrix product's order: the results
+differ from the numpy path by a few ulp of the sums' magnitudes). Every axis has y = 0, so the
+sums skip l_y and the y moment (their terms are exactly 0 in the chain rule).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ..vector_math import exp as vexp
+from .base import exprel_scalar
+from .sg import FOUR_PI, _gram
+
+#: Directions per block of the cross term: the block's exponentials stay in L1 between the
+#: vectorized exp loop and the moment sums.
+BLOCK = 256
+
+# layout: indices of the parameters in the vector (-1 where the variant has none) and the flags
+SPREAD, SHARPNESS, PEAK, WIDTH, ARTIFACT_FREE, FREE = range(6)
+
+
+@njit(cache=True, error_model="numpy")
+def lobes_kernel(
+    p, layout, albedo, offsets, mu, lam, amp, dmu, dlam, damp, jacobian
+):  # pragma: no cover - compiled
+    """Fill the lobes (mu (K, 3), lam (K,), amp (K,)) and, if ``jacobian``, their derivatives
+    (dmu (K, 3, P), dlam (K, P), damp (K, P)) w.r.t. the parameters ``p`` (P,).
+
+    Returns False, with the outputs unspecified, for a parameter vector the model rejects
+    (non-finite, or outside a parameter's domain): the caller words the error.
+    """
+    for i in range(p.shape[0]):
+        if not np.isfinite(p[i]):
+            return False
+    i_spread, i_sharp, i_peak, i_width = (
+        layout[SPREAD],
+        layout[SHARPNESS],
+        layout[PEAK],
+        layout[WIDTH],
+    )
+    artifact_free, free = layout[ARTIFACT_FREE] != 0, layout[FREE] != 0
+    k_count = lam.shape[0]
+    sharpness = p[i_sharp]
+    if not sharpness > 0.0:
+        return False
+    fraction = 0.0
+    spread = 0.0
+    if i_spread >= 0:
+        if artifact_free:
+            fraction = p[i_spread]
+            if not (0.0 <= fraction <= 1.0):
+                return False
+            spread = fraction * (1.0 / np.sqrt(sharpness))
+        else:
+            spread = p[i_spread]
+            if not spread >= 0.0:
+                return False
+    width = np.inf
+    if i_width >= 0:
+        width = p[i_width]
+        if not width > 0.0:
+            return False
+    peak = 0.0
+    if free:
+        peak = p[i_peak]
+        if not peak >= 0.0:
+            return False
+    # envelope w_k and d w_k / d width
+    w = np.ones(k_count)
+    dw = np.zeros(k_count)
+    if i_width >= 0:
+        for k in range(k_count):
+            o2 = offsets[k] * offsets[k]
+            w[k] = np.exp(-o2 / (2.0 * width * width))
+            dw[k] = w[k] * o2 / (width * width * width)
+    w_sum = 0.0
+    dw_sum = 0.0
+    for k in range(k_count):
+        w_sum += w[k]
+        dw_sum += dw[k]
+    e = 0.0
+    de = 0.0
+    if free:
+        scale = peak
+    else:
+        e, de = exprel_scalar(2.0 * sharpness)
+        scale = albedo / (FOUR_PI * e * w_sum)
+    for k in range(k_count):
+        beta = p[0] + offsets[k] * spread
+        sb, cb = math.sin(beta), math.cos(beta)
+        mu[k, 0] = -sb
+        mu[k, 1] = 0.0
+        mu[k, 2] = cb
+        lam[k] = sharpness
+        amp[k] = scale * w[k]
+        if not jacobian:
+            continue
+        for j in range(p.shape[0]):
+            for i in range(3):
+                dmu[k, i, j] = 0.0
+            dlam[k, j] = 0.0
+            damp[k, j] = 0.0
+        # d axis / d beta = (-cos beta, 0, -sin beta), times d beta_k / d params (base: 1)
+        dmu[k, 0, 0] = -cb
+        dmu[k, 2, 0] = -sb
+        if i_spread >= 0:
+            if artifact_free:
+                d_fraction = offsets[k] * (1.0 / np.sqrt(sharpness))
+                d_sharp = offsets[k] * fraction * (-0.5) * sharpness**-1.5
+                dmu[k, 0, i_spread] = -cb * d_fraction
+                dmu[k, 2, i_spread] = -sb * d_fraction
+                dmu[k, 0, i_sharp] = -cb * d_sharp
+                dmu[k, 2, i_sharp] = -sb * d_sharp
+            else:
+                dmu[k, 0, i_spread] = -cb * offsets[k]
+                dmu[k, 2, i_spread] = -sb * offsets[k]
+        dlam[k, i_sharp] = 1.0
+        if free:
+            damp[k, i_peak] = w[k]
+            if i_width >= 0:
+                damp[k, i_width] = scale * dw[k]
+        else:
+            # A = E / (4 pi e(2 lambda) W): dA/dlambda = -2 A e'/e, dA/dwidth = -A (dW/dwidth) / W
+            damp[k, i_sharp] = -2.0 * scale * de / e * w[k]
+            if i_width >= 0:
+                damp[k, i_width] = scale * dw[k] - scale * dw_sum / w_sum * w[k]
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def _chain(g_axes, g_lam, g_amp, dmu, dlam, damp, out):  # pragma: no cover - compiled
+    """out_p = sum_k g_axes_k . dmu_k[:, p] + g_lam_k dlam_kp + g_amp_k damp_kp, as three sums
+    added at the end (the grouping of ``sg._chain``: d gram / d base is 0 up to rounding, and
+    that rounding is ~1e-11 of the gradient's norm, so the grouping shows). The axes' y rows
+    are 0: skipped."""
+    for j in range(out.shape[0]):
+        s_axes, s_lam, s_amp = 0.0, 0.0, 0.0
+        for k in range(g_lam.shape[0]):
+            s_axes += g_axes[k, 0] * dmu[k, 0, j]
+            s_axes += g_axes[k, 2] * dmu[k, 2, j]
+        for k in range(g_lam.shape[0]):
+            s_lam += g_lam[k] * dlam[k, j]
+        for k in range(g_lam.shape[0]):
+            s_amp += g_amp[k] * damp[k, j]
+        out[j] = (s_axes + s_lam) + s_amp
+
+
+@njit(cache=True, error_model="numpy")
+def _moment_sums(dirs_h, moments, mu, lam, m):  # pragma: no cover - compiled
+    """m[k] = sum_n exp(lambda_k (mu_k . l_n - 1)) c_n (1, l_x, -, l_z) (m[k, 2] left 0)."""
+    n_total = dirs_h.shape[1]
+    buf = np.empty(BLOCK)
+    m[:] = 0.0
+    for k in range(lam.shape[0]):
+        wx, wz, w1 = lam[k] * mu[k, 0], lam[k] * mu[k, 2], -lam[k]
+        for start in range(0, n_total, BLOCK):
+            stop = min(start + BLOCK, n_total)
+            for i in range(start, stop):  # branch-free: vectorized, exp included
+                buf[i - start] = vexp(wx * dirs_h[0, i] + wz * dirs_h[2, i] + w1)
+            s0, s1, s3 = 0.0, 0.0, 0.0
+            for i in range(start, stop):
+                g = buf[i - start]
+                s0 += g * moments[i, 0]
+                s1 += g * moments[i, 1]
+                s3 += g * moments[i, 3]
+            m[k, 0] += s0
+            m[k, 1] += s1
+            m[k, 3] += s3
+
+
+@njit(cache=True, error_model="numpy")
+def terms_kernel(
+    p, layout, albedo, offsets, dirs_h, moments, gradient, out, dcross, dgram
+):  # pragma: no cover - compiled
+    """The closed-form L2 objective's params-dependent terms: out = (cross, gram) with cross =
+    sum_n c_n g(l_n) over the prepared directions (``dirs_h`` (4, N), ``moments`` (N, 4) of
+    :class:`~approxlab.models.sg.WeightedDirections`; N = 0 gives 0) and gram = int g^2, and, if
+    ``gradient``, their gradients w.r.t. ``p`` in ``dcross`` and ``dgram``.
+
+    Returns False for a parameter vector the model rejects (see :func:`lobes_kernel`).
+    """
+    k_count, n_par = offsets.shape[0], p.shape[0]
+    mu, lam, amp = np.empty((k_count, 3)), np.empty(k_count), np.empty(k_count)
+    dmu, dlam, damp = (
+        np.empty((k_count, 3, n_par)),
+        np.empty((k_count, n_par)),
+        np.empty((k_count, n_par)),
+    )
+    if not lobes_kernel(p, layout, albedo, offsets, mu, lam, amp, dmu, dlam, damp, gradient):
+        return False
+    m = np.empty((k_count, 4))
+    _moment_sums(dirs_h, moments, mu, lam, m)
+    cross = 0.0
+    for k in range(k_count):
+        cross += amp[k] * m[k, 0]
+    g_axes, g_lam, g_amp = np.empty((k_count, 3)), np.empty(k_count), np.empty(k_count)
+    out[1] = _gram(mu, lam, amp, g_axes, g_lam, g_amp)
+    out[0] = cross
+    if not gradient:
+        return True
+    _chain(g_axes, g_lam, g_amp, dmu, dlam, damp, dgram)
+    # dS/da_k = M_k0, dS/dlambda_k = a_k (mu_k . M_k,1: - M_k0), dS/dmu_k = a_k lambda_k M_k,1:
+    for k in range(k_count):
+        g_amp[k] = m[k, 0]
+        g_lam[k] = amp[k] * (mu[k, 0] * m[k, 1] + mu[k, 2] * m[k, 3] - m[k, 0])
+        g_axes[k, 0] = amp[k] * lam[k] * m[k, 1]
+        g_axes[k, 1] = 0.0
+        g_axes[k, 2] = amp[k] * lam[k] * m[k, 3]
+    _chain(g_axes, g_lam, g_amp, dmu, dlam, damp, dcross)
+    return True
