@@ -603,7 +603,10 @@ def _shade_stage(buf, n, rec, heuristic, use_f0, f0r, f0g, f0b):  # pragma: no c
 
     The weights take both pdfs at the sample's texel, p_e from the records' float32 copy (the
     BSDF technique's texel from (u, v), the emitter's the sampled one), p_b exact. Invalid
-    samples carry ratio 0 and add 0 (their weight is not computed: 0 / 0 would be NaN)."""
+    samples carry ratio 0 and add 0 (their weight is not computed: 0 / 0 would be NaN).
+
+    The emitter lookups run in a second loop over the block, so that the records of its taps,
+    requested just before this stage, have the BSDF lookups' time to arrive."""
     for t in range(min(n, _BATCH)):
         pe = np.float64(rec[4 * int(buf[_B_TEX * _BATCH + t]) + 3])
         ratio = buf[_B_RATIO * _BATCH + t]
@@ -611,17 +614,21 @@ def _shade_stage(buf, n, rec, heuristic, use_f0, f0r, f0g, f0b):  # pragma: no c
         weight = hw * ratio if ratio > 0.0 else 0.0
         r, g, b = _lookup(buf, t, rec, _B_TAP, weight, buf[_B_VH * _BATCH + t], use_f0, f0r,
                           f0g, f0b)  # fmt: skip
-        if heuristic != 0:
-            pe = np.float64(rec[4 * int(buf[_E_TEX * _BATCH + t]) + 3])
-            ratio = buf[_E_RATIO * _BATCH + t]
-            hw = _heuristic(pe, buf[_E_PDF * _BATCH + t], heuristic)
-            weight = hw * ratio if ratio > 0.0 else 0.0
-            re, ge, be = _lookup(buf, t, rec, _E_TAP, weight, buf[_E_VH * _BATCH + t], use_f0,
-                                 f0r, f0g, f0b)  # fmt: skip
-            r, g, b = r + re, g + ge, b + be
         buf[_Y * _BATCH + t] = r
         buf[(_Y + 1) * _BATCH + t] = g
         buf[(_Y + 2) * _BATCH + t] = b
+    if heuristic == 0:
+        return
+    for t in range(min(n, _BATCH)):
+        pe = np.float64(rec[4 * int(buf[_E_TEX * _BATCH + t]) + 3])
+        ratio = buf[_E_RATIO * _BATCH + t]
+        hw = _heuristic(pe, buf[_E_PDF * _BATCH + t], heuristic)
+        weight = hw * ratio if ratio > 0.0 else 0.0
+        r, g, b = _lookup(buf, t, rec, _E_TAP, weight, buf[_E_VH * _BATCH + t], use_f0, f0r,
+                          f0g, f0b)  # fmt: skip
+        buf[_Y * _BATCH + t] += r
+        buf[(_Y + 1) * _BATCH + t] += g
+        buf[(_Y + 2) * _BATCH + t] += b
 
 
 @njit(cache=True, error_model="numpy")
