@@ -48,7 +48,14 @@ what each choice bought):
   prefetching what the next one reads (column guide, CDF range, texel pdf), so that the misses
   of a block overlap instead of one sample's chain of dependent loads stalling at a time;
 - the lookups read one 16-byte record (RGB and the float32 pdf,
-  :attr:`EnvSampler.texel_records`) per bilinear tap, prefetched a stage ahead.
+  :attr:`EnvSampler.texel_records`) per bilinear tap, prefetched a stage ahead, as one load
+  widened to four doubles (:func:`_bilinear_rgb`); the emitter's lookups run after the BSDF's,
+  so that their prefetches have that loop's time to land;
+- the vectorized stages convert no float64 to int64 or back (AVX2 has no packed instruction for
+  either; LLVM converted lane by lane): tap indices are exact floats, the Sobol points are made
+  floats from their exponent bits;
+- the sums of Y and Y^2 are kept per lane (:func:`_accumulate_stage`), not as one dependent
+  chain per channel.
 
 sin/cos/atan2/acos come from :mod:`.kernelmath` (branch-free Cephes polynomials, within 1e-15
 of libm). :func:`shade_reference_numpy` computes the same estimator from the same points with
