@@ -1,6 +1,7 @@
 """`approxlab export` end to end through the console module: files, contents, one-line errors."""
 
 import json
+import os
 import subprocess
 import sys
 from dataclasses import dataclass
@@ -14,6 +15,8 @@ from approxlab.export.luts import precision, read_lut
 from approxlab.models import CombinedMultiLobe
 from approxlab.render.lobe_shaders import guess_table
 from approxlab.tables import write_dataset
+
+from .conftest import GLSLANG
 
 CLI = [sys.executable, "-m", "approxlab.cli"]
 
@@ -80,6 +83,8 @@ def test_shader_and_lut_of_a_lobe_table(lobe_nc, tmp_path, fmt, suffix, run):
     lut = read_lut(out.with_name(out.name + ".lut.dds"))
     for name in table.variables:
         np.testing.assert_allclose(lut[name], table.table[name], rtol=precision("dds-rgba32f"))
+    if GLSLANG is None and not os.environ.get("CI"):
+        pytest.skip("glslang-tools not installed (the LUT checks above ran)")
     shader_check = (
         ["-S", "frag", out]
         if fmt == "glsl"

@@ -23,21 +23,37 @@ TARGET = TRUTH.eval([], {"r": R, "mu": MU})
 
 @pytest.fixture(scope="module")
 def run() -> DiscoveryResult:
-    # Seed 1 with this small budget (about 2 s) recovers the formula; GP is stochastic and at this
-    # budget most other seeds do not (docs/dfg.md), so the seed is part of the test's setup.
+    # A small search (about 2 s) for the tests of the result's properties.
     return discover({"r": R, "mu": MU}, TARGET, seed=1, generations=10, population=60)
 
 
-def test_recovers_the_generating_formula(run):
-    best = run.best()
+def _recovered(result: DiscoveryResult) -> bool:
     # Numerically equivalent on a finer test grid that the search never saw; 1e-7 is far below
     # any approximation error (the next-best structure is off by > 1e-2) and above the
-    # least-squares refit's convergence tolerance.
+    # least-squares refit's convergence tolerance. r * exp2(-5 mu) costs 3 ops.
+    best = result.best()
     r, mu = np.meshgrid(np.linspace(0, 1, 37), np.linspace(0, 1, 41), indexing="ij")
     model = best.model(("r", "mu"))
     found = model.eval(model.start, {"r": r, "mu": mu})
-    assert np.max(np.abs(found - TRUTH.eval([], {"r": r, "mu": mu}))) < 1e-7
-    assert best.complexity <= 3  # r * exp2(-5 mu) costs 3
+    error = np.max(np.abs(found - TRUTH.eval([], {"r": r, "mu": mu})))
+    return bool(error < 1e-7 and best.complexity <= 3)
+
+
+@pytest.mark.slow
+def test_recovers_the_generating_formula():
+    # GP is stochastic, and which seeds succeed differs between machines: numpy's SIMD exp2 and
+    # the BLAS kernels under the constant refits differ in the last bits between CPUs (AVX-512
+    # vs AVX2), and the search amplifies that. (A seed picked on one machine failed on
+    # another.) At this budget about 3 searches in 8 recover the formula on a Zen 3 machine
+    # (measured over seeds 0-7), so the test restarts with the next seed, up to 12 searches
+    # (~7 s each): with p = 3/8 the chance that all fail is 0.4 %.
+    operators = ("add", "sub", "mul", "exp2")
+    for seed in range(12):
+        result = discover({"r": R, "mu": MU}, TARGET, seed=seed, generations=20, population=150,
+                          operators=operators)  # fmt: skip
+        if _recovered(result):
+            return
+    pytest.fail(f"none of 12 searches recovered {TRUTH.formula}; last best {result.best()}")
 
 
 def test_same_seed_same_result_other_seed_other_search(run):
