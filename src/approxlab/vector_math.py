@@ -38,7 +38,7 @@ _MIN = -745.1332191019411  # below: rounds to 0 (ln of half the smallest subnorm
 
 
 @intrinsic
-def _bits(typingctx, x):  # pragma: no cover - compiled
+def float_bits(typingctx, x):  # pragma: no cover - compiled
     """The IEEE bits of a float64 as an int64 (a bitcast: no conversion)."""
     if not isinstance(x, types.Float) or x.bitwidth != 64:
         return None
@@ -50,9 +50,9 @@ def _bits(typingctx, x):  # pragma: no cover - compiled
 
 
 @intrinsic
-def _from_bits(typingctx, n):  # pragma: no cover - compiled
-    """The float64 whose IEEE bits are the int64 ``n``."""
-    if not isinstance(n, types.Integer):
+def float_from_bits(typingctx, n):  # pragma: no cover - compiled
+    """The float64 whose IEEE bits are the int64 ``n`` (a bitcast: no conversion)."""
+    if not isinstance(n, types.Integer) or n.bitwidth != 64:
         return None
 
     def codegen(context, builder, signature, args):
@@ -72,9 +72,9 @@ def exp(x):  # pragma: no cover - compiled
     p = r * ((_P0 * rr + _P1) * rr + _P2)
     q = ((_Q0 * rr + _Q1) * rr + _Q2) * rr + _Q3
     e = 1.0 + 2.0 * (p / (q - p))
-    n = _bits(px + _SHIFTER) - _bits(_SHIFTER)  # the integer px, exactly
+    n = float_bits(px + _SHIFTER) - float_bits(_SHIFTER)  # the integer px, exactly
     half = n >> 1
-    y = e * _from_bits((half + 1023) << 52) * _from_bits((n - half + 1023) << 52)
+    y = e * float_from_bits((half + 1023) << 52) * float_from_bits((n - half + 1023) << 52)
     y = np.inf if x > _MAX else y
     y = 0.0 if x < _MIN else y
     return x if x != x else y

@@ -79,6 +79,7 @@ from scipy.stats import qmc
 from ..errors import ApproxlabError, check_choice, check_positive_int
 from ..references.ggx import G2_KINDS, lobe
 from ..references.sampling import pdf_vndf, sample_vndf
+from ..vector_math import float_from_bits
 from .envmap import EnvMap
 from .envsampling import EnvSampler
 from .kernelmath import atan2, sincos_2pi
@@ -160,23 +161,11 @@ def _owen_reversed(x_reversed, seed):  # pragma: no cover - compiled
     return _u32_to_float(_reverse32(x)) * _INV_2_32
 
 
-@intrinsic
-def _float_from_bits(typingctx, bits):  # pragma: no cover - compiled
-    """The float64 whose IEEE bits are the int64 ``bits`` (a bitcast: no conversion)."""
-    if not isinstance(bits, types.Integer) or bits.bitwidth != 64:
-        return None
-
-    def codegen(context, builder, signature, args):
-        return builder.bitcast(args[0], ir.DoubleType())
-
-    return types.float64(bits), codegen
-
-
 @njit(cache=True, inline="always")
 def _u32_to_float(x):  # pragma: no cover - compiled
     """float(x) for 0 <= x < 2^32, exactly: x in the mantissa of 2^52 (bits 0x433...), minus
     2^52. AVX2 has no packed int64-to-float64 conversion; this is an OR and a subtraction."""
-    return _float_from_bits(x | 0x4330000000000000) - 4503599627370496.0
+    return float_from_bits(x | 0x4330000000000000) - 4503599627370496.0
 
 
 @njit(cache=True, inline="always")
