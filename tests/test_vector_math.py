@@ -39,11 +39,6 @@ def test_exp_special_values_match_numpy():
     np.testing.assert_allclose(got[finite], ref[finite], rtol=4.5e-16, atol=0.0)
 
 
-def test_parallel_kernel_is_the_serial_one():
-    x = np.random.default_rng(5).uniform(-30.0, 5.0, (7, 1001))
-    np.testing.assert_array_equal(exp_inplace(x.copy(), parallel=True), exp_inplace(x.copy()))
-
-
 def test_exp_inplace_rejects_arrays_it_cannot_overwrite():
     with pytest.raises(ValueError) as err:
         exp_inplace(np.zeros(4, dtype=np.float32))

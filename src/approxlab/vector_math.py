@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 from llvmlite import ir
-from numba import njit, prange, types
+from numba import njit, types
 from numba.extending import intrinsic
 
 from .errors import ApproxlabError
@@ -86,22 +86,13 @@ def _exp_flat(flat):  # pragma: no cover - compiled
         flat[i] = exp(flat[i])
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
-def _exp_flat_parallel(flat):  # pragma: no cover - compiled
-    for i in prange(flat.size):
-        flat[i] = exp(flat[i])
-
-
-def exp_inplace(values: np.ndarray, *, parallel: bool = False) -> np.ndarray:
-    """Replace every element of a C-contiguous float64 array by its exponential; returns it.
-
-    ``parallel`` spreads the loop over numba's threads (for large arrays outside worker
-    processes; a fitting worker keeps it off: its process is one of the pool's cores)."""
+def exp_inplace(values: np.ndarray) -> np.ndarray:
+    """Replace every element of a C-contiguous float64 array by its exponential; returns it."""
     if values.dtype != np.float64 or not values.flags.c_contiguous:
         raise ApproxlabError(
             f"The 'values' of exp_inplace must be a C-contiguous float64 array; got dtype "
             f"{values.dtype}, C-contiguous {values.flags.c_contiguous}."
         )
     flat = values.reshape(-1)
-    (_exp_flat_parallel if parallel else _exp_flat)(flat)
+    _exp_flat(flat)
     return values

@@ -147,14 +147,10 @@ class CombinedMultiLobe(SGMixture):
         owner = self.name
 
         def checked(name: str, value: float, high: float, low_open: bool, high_open: bool):
-            # plain float comparisons first: this runs at every objective evaluation, and
-            # check_range (numpy on scalars) costs more than the rest of the lobe set-up
-            low_ok = value > 0.0 if low_open else value >= 0.0
-            high_ok = value < high if high_open else value <= high
-            if not (low_ok and high_ok and np.isfinite(value)):
-                check_range(name, value, 0.0, high, owner=owner, low_open=low_open,
-                            high_open=high_open)  # fmt: skip
-            return value
+            # only on the Python paths (the error wording, spread_ratio): the objective's
+            # evaluations check their parameters in combined_kernels.lobes_kernel
+            return check_range(name, value, 0.0, high, owner=owner, low_open=low_open,
+                               high_open=high_open)  # fmt: skip
 
         sharpness = checked("sharpness", float(p[self._index["sharpness"]]), np.inf, True, True)
         if self.artifact_free:
