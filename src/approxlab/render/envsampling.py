@@ -19,7 +19,9 @@ Sampling inverts the density in two steps (pbrt's Distribution2D): a row i from 
 P(i) ~ Omega_i sum_j Y_ij, then a column j from the conditional P(j | i) ~ Y_ij, and inside the
 texel a point uniform in solid angle (cos theta uniform between the row's edges, phi uniform
 between the column's). Each step reuses the remainder of its uniform variate, so the map from
-[0, 1)^2 is monotone in both coordinates and keeps the stratification of QMC points.
+[0, 1)^2 is monotone in both coordinates and keeps the stratification of QMC points. The pdf
+that both the kernel and :meth:`EnvSampler.pdf` use is this inversion's own density, the product
+of its two CDF steps over Omega_i: the formula above up to the rounding of the CDFs.
 
 :class:`EnvSampler` is the vectorized numpy version (the chi-square test and the shaders' numpy
 baseline use it); the reference shader's numba kernel inlines the same inversion and is tested
@@ -56,12 +58,21 @@ class EnvSampler:
         self.height, self.width = h, w
         #: Total luminous power sum Y Omega (the normalization of the pdf).
         self.total = total
-        #: Solid-angle pdf per texel, (H, W).
-        self.texel_pdf = np.ascontiguousarray(lum / total)
         self.row_cdf = _cdf(row_power)  # (H + 1,)
         # Rows of zero luminance get a uniform conditional (never selected, kept well defined).
         safe = np.where(lum.sum(axis=1, keepdims=True) > 0, lum, 1.0)
         self.col_cdf = np.ascontiguousarray(np.stack([_cdf(row) for row in safe]))  # (H, W + 1)
+        #: Per row, P(row) / Omega_i, (H,): times a texel's conditional probability (its column
+        #: CDF step) it gives the texel's pdf, so the reference kernel takes p_e from the CDF
+        #: entries that its search has just read instead of loading it from a table.
+        self.row_density = np.diff(self.row_cdf) / omega
+        #: Solid-angle pdf per texel, (H, W): the density of the inversion as stored, the
+        #: product of its two CDF steps over Omega_i. It is Y_ij / total up to the CDFs'
+        #: rounding (1e-13 relative typically, 9e-11 at most for the benchmark's sun map, where
+        #: a sky texel's step is a small difference of values near 1), and exact for the
+        #: sampler that inverts these CDFs, which keeps the estimators unbiased to rounding.
+        steps = np.diff(self.col_cdf, axis=1)
+        self.texel_pdf = np.ascontiguousarray(steps * self.row_density[:, None])
         self._col_flat = (self.col_cdf + np.arange(h)[:, None]).ravel()
         #: cos theta at the row edges, (H + 1,): cos(pi i / H), theta measured from +y.
         self.cos_edges = np.cos(np.pi * np.arange(h + 1) / h)

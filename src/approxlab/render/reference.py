@@ -44,8 +44,8 @@ what each choice bought):
   vectorizes them; they and the lookups use FMA contraction (fastmath ``contract`` only: no
   reassociation, no NaN/Inf assumptions), which moves results by ~1e-15;
 - the inversion narrows its binary searches with guide tables (:func:`envsampling.guide_table`:
-  the same bins, in expected O(1) steps) and runs in four passes over the block, each
-  prefetching what the next one reads (column guide, CDF range, texel pdf), so that the misses
+  the same bins, in expected O(1) steps) and runs in three passes over the block, each
+  prefetching what the next one reads (column guide, CDF range), so that the misses
   of a block overlap instead of one sample's chain of dependent loads stalling at a time;
 - the lookups read one 16-byte record (RGB and the float32 pdf,
   :attr:`EnvSampler.texel_records`) per bilinear tap, prefetched a stage ahead, as one load
@@ -194,8 +194,8 @@ _U = 0  # rows 0-3: the sample points, dimension d in row d
 _TAPS = 5
 _B_RATIO, _B_PDF, _B_VH, _B_TAP, _B_TEX = 4, 5, 6, 7, 7 + _TAPS
 _E_RATIO, _E_PDF, _E_VH, _E_TAP, _E_TEX = 13, 14, 15, 16, 16 + _TAPS
-# The emitter search's results: cos theta and u of the sample, the texel's exact p_e, its row
-# and column (the column row also holds guide ranges during the search, _E_HI their ends).
+# The emitter search's results: cos theta and u of the sample, the texel's exact p_e; and
+# between its passes the row, the column guide cell, then the CDF range (_E_COL, _E_HI).
 _E_CT, _E_U, _E_PE, _E_ROW, _E_COL, _E_HI = range(22, 28)
 _Y = 28  # rows 28-30: the sample's estimate Y, per RGB channel
 # Rows 31-36: per lane, the pixel's running sums of Y and Y^2 per channel (_accumulate_stage).
@@ -380,18 +380,20 @@ def _remainder(u, lo, hi):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
-def _emitter_search(buf, n, row_cdf, col_cdf, row_guide, col_guide, cos_edges,
-                    texel_pdf):  # fmt: skip  # pragma: no cover - compiled
+def _emitter_search(buf, n, row_cdf, col_cdf, row_guide, col_guide, cos_edges, row_density,
+                    w):  # fmt: skip  # pragma: no cover - compiled
     """The inversion of envsampling.EnvSampler.sample from rows _U + 2, _U + 3: the texel
-    (rows _E_ROW, _E_COL), its exact pdf (_E_PE), cos theta (_E_CT) and u (_E_U) of the sample.
+    (row _E_TEX, flat), its exact pdf (_E_PE), cos theta (_E_CT) and u (_E_U) of the sample.
     ``col_cdf`` and ``col_guide`` are flat (row i's conditional at i (W + 1), its guide at
-    i (G + 1)), so no array views are made per sample."""
-    h, w = row_cdf.shape[0] - 1, texel_pdf.shape[1]
+    i (G + 1)), so no array views are made per sample. The pdf is the texel's column CDF step
+    times its row's ``row_density`` (EnvSampler.texel_pdf is defined so): no load beyond the
+    CDF entries that the remainder reads anyway."""
+    h = row_cdf.shape[0] - 1
     rcells = row_guide.shape[0] - 1
     ccells = col_guide.shape[0] // h - 1
-    # Four passes over the block, each issuing a cache hint for what the next one reads (the
-    # row's column guide, the column CDF's range, the texel's pdf), so that the misses of a
-    # block overlap instead of stalling one sample's chain of dependent loads at a time.
+    # Three passes over the block, each issuing a cache hint for what the next one reads (the
+    # row's column guide, the column CDF's range), so that the misses of a block overlap
+    # instead of stalling one sample's chain of dependent loads at a time.
     for t in range(min(n, _BATCH)):
         u2 = buf[(_U + 2) * _BATCH + t]
         i = _guided_at(row_cdf, 0, row_guide, 0, rcells, h, u2)
@@ -413,14 +415,11 @@ def _emitter_search(buf, n, row_cdf, col_cdf, row_guide, col_guide, cos_edges,
         u3 = buf[(_U + 3) * _BATCH + t]
         i = int(buf[_E_ROW * _BATCH + t])
         k = _search(col_cdf, int(buf[_E_COL * _BATCH + t]), int(buf[_E_HI * _BATCH + t]), u3)
-        t1 = _remainder(u3, col_cdf[k], col_cdf[k + 1])
+        lo, hi = col_cdf[k], col_cdf[k + 1]
+        t1 = _remainder(u3, lo, hi)
         j = k - i * (w + 1)
         buf[_E_U * _BATCH + t] = (j + t1) / w
-        buf[_E_COL * _BATCH + t] = j
-        _prefetch(texel_pdf, i * w + j)
-    for t in range(min(n, _BATCH)):
-        i, j = int(buf[_E_ROW * _BATCH + t]), int(buf[_E_COL * _BATCH + t])
-        buf[_E_PE * _BATCH + t] = texel_pdf[i, j]
+        buf[_E_PE * _BATCH + t] = (hi - lo) * row_density[i]
         buf[_E_TEX * _BATCH + t] = i * w + j
 
 
@@ -641,13 +640,13 @@ def _accumulate_stage(buf, n):  # pragma: no cover - compiled
 
 @njit(cache=True, parallel=True, error_model="numpy")
 def _reference_kernel(
-    frames, views, pixels, alpha, f0, use_f0, separable, rec, texel_pdf, row_cdf, col_cdf,
+    frames, views, pixels, alpha, f0, use_f0, separable, rec, row_density, row_cdf, col_cdf,
     row_guide, col_guide, cos_edges, points, spp, seed, sampler, heuristic, mean, var,
 ):  # fmt: skip  # pragma: no cover - compiled
     """Per pixel, blocks of _BATCH samples through the stages: sample points, BSDF directions,
     their lookups, emitter texels, their directions, their lookups; then the sums of Y, Y^2."""
     a2 = alpha * alpha
-    h, w = texel_pdf.shape[0], texel_pdf.shape[1]
+    h, w = rec.shape[0], rec.shape[1]
     rec = rec.reshape(-1)  # the texel records, flat: texel k's at 4 k
     for p in prange(frames.shape[0]):
         R = frames[p]
@@ -665,7 +664,7 @@ def _reference_kernel(
             _prefetch_stage(buf, n, rec, _B_TAP)
             if heuristic != 0:
                 _emitter_search(buf, n, row_cdf, col_cdf, row_guide, col_guide, cos_edges,
-                                texel_pdf)  # fmt: skip
+                                row_density, w)  # fmt: skip
                 _emitter_stage(buf, n, R, vx, vy, vz, a2, qv, separable, h, w)
                 _prefetch_stage(buf, n, rec, _E_TAP)
             _shade_stage(buf, n, rec, heuristic, use_f0, f0[0], f0[1], f0[2])
@@ -764,7 +763,7 @@ def shade_reference(
     with parallel_chunksize(_CHUNK):
         _reference_kernel(
             frames, views, flat, scene.alpha, f0, scene.f0 is not None, g2 == "separable",
-            es.texel_records, es.texel_pdf, es.row_cdf, es.col_cdf.ravel(), es.row_guide,
+            es.texel_records, es.row_density, es.row_cdf, es.col_cdf.ravel(), es.row_guide,
             es.col_guide.ravel(), es.cos_edges, _sobol_points(spp), spp, seed,
             _SAMPLER_CODE[sampler], _HEURISTIC_CODE[mis], mean, var,
         )  # fmt: skip
