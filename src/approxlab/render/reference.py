@@ -188,19 +188,20 @@ _BATCH = 128
 #: Pixels per dynamically scheduled chunk of the parallel loop.
 _CHUNK = 16
 _U = 0  # rows 0-3: the sample points, dimension d in row d
-# Per technique: f / p (0 where invalid), p_b, v.h, the lookup's bilinear taps (_TAPS rows:
-# flat record index of the first tap, row and column steps to the others, fractions x and y,
-# see _tap_values) and the flat index of the texel whose p_e weighs the sample.
+# The BSDF technique: f / p_b (0 where invalid), p_b, v.h, the lookup's bilinear taps (_TAPS
+# rows: flat record index of the first tap, row and column steps to the others, fractions x
+# and y, see _tap_values) and the flat index of the texel whose p_e weighs the sample. The
+# emitter technique: its MIS weight times f / p_e (0 where invalid), v.h and the taps.
 _TAPS = 5
 _B_RATIO, _B_PDF, _B_VH, _B_TAP, _B_TEX = 4, 5, 6, 7, 7 + _TAPS
-_E_RATIO, _E_PDF, _E_VH, _E_TAP, _E_TEX = 13, 14, 15, 16, 16 + _TAPS
+_E_WRATIO, _E_VH, _E_TAP = 13, 14, 15
 # The emitter search's results: cos theta and u of the sample, the texel's exact p_e; and
 # between its passes the row, the column guide cell, then the CDF range (_E_COL, _E_HI).
-_E_CT, _E_U, _E_PE, _E_ROW, _E_COL, _E_HI = range(22, 28)
-_Y = 28  # rows 28-30: the sample's estimate Y, per RGB channel
-# Rows 31-36: per lane, the pixel's running sums of Y and Y^2 per channel (_accumulate_stage).
-_S1, _S2 = 31, 34
-_ROWS = 37
+_E_CT, _E_U, _E_PE, _E_ROW, _E_COL, _E_HI = range(15 + _TAPS, 21 + _TAPS)
+_Y = 26  # rows 26-28: the sample's estimate Y, per RGB channel
+# Rows 29-34: per lane, the pixel's running sums of Y and Y^2 per channel (_accumulate_stage).
+_S1, _S2 = 29, 32
+_ROWS = 35
 
 
 @njit(cache=True, error_model="numpy")
@@ -382,8 +383,8 @@ def _remainder(u, lo, hi):  # pragma: no cover - compiled
 @njit(cache=True, error_model="numpy")
 def _emitter_search(buf, n, row_cdf, col_cdf, row_guide, col_guide, cos_edges, row_density,
                     w):  # fmt: skip  # pragma: no cover - compiled
-    """The inversion of envsampling.EnvSampler.sample from rows _U + 2, _U + 3: the texel
-    (row _E_TEX, flat), its exact pdf (_E_PE), cos theta (_E_CT) and u (_E_U) of the sample.
+    """The inversion of envsampling.EnvSampler.sample from rows _U + 2, _U + 3: the texel's
+    exact pdf (_E_PE), cos theta (_E_CT) and u (_E_U) of the sample.
     ``col_cdf`` and ``col_guide`` are flat (row i's conditional at i (W + 1), its guide at
     i (G + 1)), so no array views are made per sample. The pdf is the texel's column CDF step
     times its row's ``row_density`` (EnvSampler.texel_pdf is defined so): no load beyond the
@@ -420,13 +421,16 @@ def _emitter_search(buf, n, row_cdf, col_cdf, row_guide, col_guide, cos_edges, r
         j = k - i * (w + 1)
         buf[_E_U * _BATCH + t] = (j + t1) / w
         buf[_E_PE * _BATCH + t] = (hi - lo) * row_density[i]
-        buf[_E_TEX * _BATCH + t] = i * w + j
 
 
 @njit(cache=True, error_model="numpy", fastmath={"contract"})
-def _emitter_stage(buf, n, R, vx, vy, vz, a2, qv, separable, h, w):  # pragma: no cover
+def _emitter_stage(buf, n, R, vx, vy, vz, a2, qv, separable, h, w, heuristic):  # pragma: no cover
     """Emitter directions from rows _E_CT, _E_U (uniform in solid angle inside the texel): rows
-    _E_RATIO (f / p_e, 0 where invalid), _E_PDF (p_b), _E_VH and the taps."""
+    _E_WRATIO (MIS weight times f / p_e, 0 where invalid), _E_VH and the taps.
+
+    The weight is taken here, vectorized, rather than in the shade stage: its p_e, the
+    records' float32 copy of the sampled texel's pdf, is the exact p_e rounded to float32
+    (EnvSampler.texel_pdf is the very product of _emitter_search), so no load is needed."""
     den2 = 2.0 * (vz + qv)
     r00, r01, r02 = R[0, 0], R[0, 1], R[0, 2]
     r10, r11, r12 = R[1, 0], R[1, 1], R[1, 2]
@@ -453,8 +457,8 @@ def _emitter_stage(buf, n, R, vx, vy, vz, a2, qv, separable, h, w):  # pragma: n
         # f / p_e = (f / p_b) p_b / p_e, f = ratio * p_b; valid where l_z, p_e and f are > 0.
         f = ratio * pb
         ok = (lz > 0.0) & (pe > 0.0) & (f > 0.0)
-        buf[_E_RATIO * _BATCH + t] = f / pe if ok else 0.0
-        buf[_E_PDF * _BATCH + t] = pb
+        hw = _heuristic(np.float64(np.float32(pe)), pb, heuristic)
+        buf[_E_WRATIO * _BATCH + t] = hw * (f / pe) if ok else 0.0
         buf[_E_VH * _BATCH + t] = vx * hx + vy * hy + vz * hz
 
 
@@ -597,8 +601,9 @@ def _shade_stage(buf, n, rec, heuristic, use_f0, f0r, f0g, f0b):  # pragma: no c
     stages requested.
 
     The weights take both pdfs at the sample's texel, p_e from the records' float32 copy (the
-    BSDF technique's texel from (u, v), the emitter's the sampled one), p_b exact. Invalid
-    samples carry ratio 0 and add 0 (their weight is not computed: 0 / 0 would be NaN).
+    BSDF technique's texel from (u, v); the emitter's, the sampled one, is weighed in
+    _emitter_stage), p_b exact. Invalid samples carry ratio 0 and add 0 (their weight is not
+    computed: 0 / 0 would be NaN).
 
     The emitter lookups run in a second loop over the block, so that the records of its taps,
     requested just before this stage, have the BSDF lookups' time to arrive."""
@@ -615,10 +620,7 @@ def _shade_stage(buf, n, rec, heuristic, use_f0, f0r, f0g, f0b):  # pragma: no c
     if heuristic == 0:
         return
     for t in range(min(n, _BATCH)):
-        pe = np.float64(rec[4 * int(buf[_E_TEX * _BATCH + t]) + 3])
-        ratio = buf[_E_RATIO * _BATCH + t]
-        hw = _heuristic(pe, buf[_E_PDF * _BATCH + t], heuristic)
-        weight = hw * ratio if ratio > 0.0 else 0.0
+        weight = buf[_E_WRATIO * _BATCH + t]
         r, g, b = _lookup(buf, t, rec, _E_TAP, weight, buf[_E_VH * _BATCH + t], use_f0, f0r,
                           f0g, f0b)  # fmt: skip
         buf[_Y * _BATCH + t] += r
@@ -665,7 +667,7 @@ def _reference_kernel(
             if heuristic != 0:
                 _emitter_search(buf, n, row_cdf, col_cdf, row_guide, col_guide, cos_edges,
                                 row_density, w)  # fmt: skip
-                _emitter_stage(buf, n, R, vx, vy, vz, a2, qv, separable, h, w)
+                _emitter_stage(buf, n, R, vx, vy, vz, a2, qv, separable, h, w, heuristic)
                 _prefetch_stage(buf, n, rec, _E_TAP)
             _shade_stage(buf, n, rec, heuristic, use_f0, f0[0], f0[1], f0[2])
             _accumulate_stage(buf, n)
