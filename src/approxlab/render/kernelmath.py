@@ -62,10 +62,16 @@ def sincos_2pi(u):  # pragma: no cover - compiled
 
 
 @njit(cache=True, inline="always")
-def _atan_unit(t):  # pragma: no cover - compiled
-    """atan(t) for t in [0, 1] (Cephes atan.c without its t > tan(3 pi / 8) branch)."""
-    big = t > 0.66
-    x = (t - 1.0) / (t + 1.0) if big else t
+def _atan_ratio(lo, hi):  # pragma: no cover - compiled
+    """atan(lo / hi) for 0 <= lo <= hi (0 for hi = 0): Cephes atan.c for t = lo / hi in [0, 1]
+    without its t > tan(3 pi / 8) branch. Its reduction (t - 1) / (t + 1) above t = 0.66 is
+    taken as (lo - hi) / (lo + hi), so one division gives the reduced argument where two did
+    (the kernels are bound by their divisions and square roots), and it is not rounded twice.
+    lo + hi must not overflow (|x|, |y| below 8e307)."""
+    big = lo > 0.66 * hi
+    num = lo - hi if big else lo
+    den = lo + hi if big else (hi if hi > 0.0 else 1.0)
+    x = num / den
     z = x * x
     p = (
         (((-8.750608600031904122785e-1 * z - 1.615753718733365076637e1) * z
@@ -85,11 +91,10 @@ def _atan_unit(t):  # pragma: no cover - compiled
 
 @njit(cache=True, inline="always")
 def atan2(y, x):  # pragma: no cover - compiled
-    """The angle of (x, y) in [-pi, pi], as numpy.arctan2 (atan2(0, 0) = 0)."""
+    """The angle of (x, y) in [-pi, pi], as numpy.arctan2 (atan2(0, 0) = 0), for |x|, |y|
+    below 8e307."""
     ax, ay = abs(x), abs(y)
-    hi = max(ax, ay)
-    t = min(ax, ay) / hi if hi > 0.0 else 0.0
-    a = _atan_unit(t)
+    a = _atan_ratio(min(ax, ay), max(ax, ay))
     if ay > ax:
         a = (_PI_2 - a) + _MOREBITS
     if math.copysign(1.0, x) < 0.0:  # x < 0 or x = -0, as numpy
