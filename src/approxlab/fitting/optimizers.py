@@ -63,6 +63,8 @@ class MethodSpec:
     the MINUIT transforms) or 'required' (needs a finite box on every free parameter).
     gradient: uses gradients (analytic when the objective has them, else finite differences).
     requires: the objective feature it needs: 'residuals', 'linear', 'em_step' or None.
+    start_gradient: the runner starts from the start's value and gradient (``Run.start_grad``),
+    so :func:`minimize` evaluates the start with its gradient (one call instead of two).
     """
 
     name: str
@@ -76,6 +78,7 @@ class MethodSpec:
     stochastic: bool = False
     requires: str | None = None
     defaults: Mapping[str, Any] = field(default_factory=dict)
+    start_gradient: bool = False
 
 
 _REGISTRY: dict[str, MethodSpec] = {}
@@ -164,6 +167,7 @@ class Run:
         self.best_fun = math.inf
         self.start_fun = math.nan  # set by minimize after evaluating the start
         self.start_residuals: np.ndarray | None = None  # the same, for least-squares methods
+        self.start_grad: np.ndarray | None = None  # the start's gradient in z (start_gradient)
         self._best_key = (math.inf, math.inf)
         self.has_gradient = bool(objective.has_gradient)
 
@@ -348,6 +352,9 @@ def minimize(
         if spec.least_squares:  # keep the start's residuals: least-squares runners reuse them
             run.start_residuals = run.residuals(run.z0)
             fun_start = run.start_fun = float(run.start_residuals @ run.start_residuals)
+        elif spec.start_gradient and run.has_gradient:
+            fun_start, run.start_grad = run.fun_and_grad(run.z0)
+            run.start_fun = fun_start
         else:
             fun_start = run.start_fun = run.fun(run.z0)
         outcome = spec.runner(run, opts)

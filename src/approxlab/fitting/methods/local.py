@@ -14,6 +14,7 @@ from scipy.optimize import minimize as scipy_minimize
 from ...errors import check_choice, check_positive_int, check_range
 from ..optimizers import MethodSpec, Outcome, Run, library_status, register
 from ..result import STATUS_CONVERGED, STATUS_FAILED, STATUS_MAXITER
+from .lbfgsb import lbfgsb_runner
 
 
 def _scipy_runner(scipy_name: str, *, uses_gradient: bool, native_bounds: bool, constrained: bool):
@@ -56,13 +57,25 @@ _register_scipy(
     bounds="transform",
     gradient=True,
 )
-_register_scipy(
-    "lbfgsb",
-    "L-BFGS-B",
-    "limited-memory BFGS with native bounds (scipy L-BFGS-B)",
-    {"gtol": 1e-10, "ftol": 1e-13, "maxiter": 15000, "maxcor": 10, "maxls": 20},
-    bounds="native",
-    gradient=True,
+_scipy_lbfgsb = _scipy_runner("L-BFGS-B", uses_gradient=True, native_bounds=True, constrained=False)
+
+
+def _lbfgsb(run: Run, opts: dict[str, Any]) -> Outcome:
+    """scipy's L-BFGS-B routine under a lean driver (methods/lbfgsb.py); scipy's own driver for
+    objectives without a gradient (it differences)."""
+    return lbfgsb_runner(run, opts, _scipy_lbfgsb)
+
+
+register(
+    MethodSpec(
+        name="lbfgsb",
+        runner=_lbfgsb,
+        summary="limited-memory BFGS with native bounds (scipy L-BFGS-B)",
+        defaults={"gtol": 1e-10, "ftol": 1e-13, "maxiter": 15000, "maxcor": 10, "maxls": 20},
+        bounds="native",
+        gradient=True,
+        start_gradient=True,
+    )
 )
 _register_scipy(
     "nelder-mead",
