@@ -2,8 +2,9 @@
 
 import numpy as np
 import pytest
+from numba import njit
 
-from approxlab.vector_math import exp_inplace
+from approxlab.vector_math import FTZ_THRESHOLD, exp_ftz, exp_inplace
 
 
 @pytest.mark.parametrize("lo, hi", [(-1.0, 1.0), (-60.0, 0.0), (-708.0, 709.7)])
@@ -48,3 +49,30 @@ def test_exp_inplace_rejects_arrays_it_cannot_overwrite():
     )
     with pytest.raises(ValueError, match="C-contiguous False"):
         exp_inplace(np.zeros((4, 4))[:, ::2])
+
+
+@njit
+def _exp_ftz_array(x):
+    out = np.empty_like(x)
+    for i in range(x.size):
+        out[i] = exp_ftz(x[i])
+    return out
+
+
+def test_exp_ftz_is_exp_bit_for_bit_above_the_threshold():
+    rng = np.random.default_rng(5)
+    x = np.concatenate(
+        [rng.uniform(FTZ_THRESHOLD, 709.78, 500_000), rng.uniform(-30.0, 0.0, 500_000),
+         [FTZ_THRESHOLD, -0.0, 0.0, 709.78, 709.782712893383973096]]
+    )  # fmt: skip
+    np.testing.assert_array_equal(_exp_ftz_array(x), exp_inplace(x.copy()))
+
+
+def test_exp_ftz_flushes_below_the_threshold_only():
+    below = np.array([np.nextafter(FTZ_THRESHOLD, -np.inf), -707.0, -745.2, -1e4, -np.inf])
+    np.testing.assert_array_equal(_exp_ftz_array(below), 0.0)
+    # what is flushed is below 2.6e-307, i.e. 1.2e14 times the smallest subnormal at most
+    assert np.exp(FTZ_THRESHOLD) < 2.6e-307
+    special = np.array([np.nan, np.inf, 709.79, 1e300])
+    got = _exp_ftz_array(special)
+    assert np.isnan(got[0]) and np.all(got[1:] == np.inf)

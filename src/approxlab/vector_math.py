@@ -1,4 +1,5 @@
-"""A branch-free double-precision exp that LLVM vectorizes, and an in-place array kernel.
+"""A branch-free double-precision exp that LLVM vectorizes, its flush-to-zero form for lobe
+sums (:func:`exp_ftz`), and an in-place array kernel.
 
 numpy's ``np.exp`` on float64 is SIMD only where the CPU has AVX-512F; on AVX2 machines (AMD
 Zen 3, many Xeons) it calls the scalar libm exp, measured at ~6-12 ns per element on this
@@ -62,9 +63,8 @@ def float_from_bits(typingctx, n):  # pragma: no cover - compiled
 
 
 @njit(cache=True, inline="always")
-def exp(x):  # pragma: no cover - compiled
-    """e^x for a float64 x, branch-free (see the module doc)."""
-    xc = min(max(x, -746.0), 710.0)  # keeps n small; out-of-range results are selected below
+def _reduced(xc):  # pragma: no cover - compiled
+    """(e, n) with e^xc = e 2^n, e = e^r for |r| <= ln 2 / 2 (the Cephes core; n as an int64)."""
     px = np.floor(_LOG2E * xc + 0.5)
     r = xc - px * _C1
     r = r - px * _C2
@@ -73,10 +73,41 @@ def exp(x):  # pragma: no cover - compiled
     q = ((_Q0 * rr + _Q1) * rr + _Q2) * rr + _Q3
     e = 1.0 + 2.0 * (p / (q - p))
     n = float_bits(px + _SHIFTER) - float_bits(_SHIFTER)  # the integer px, exactly
+    return e, n
+
+
+@njit(cache=True, inline="always")
+def exp(x):  # pragma: no cover - compiled
+    """e^x for a float64 x, branch-free (see the module doc)."""
+    xc = min(max(x, -746.0), 710.0)  # keeps n small; out-of-range results are selected below
+    e, n = _reduced(xc)
     half = n >> 1
     y = e * float_from_bits((half + 1023) << 52) * float_from_bits((n - half + 1023) << 52)
     y = np.inf if x > _MAX else y
     y = 0.0 if x < _MIN else y
+    return x if x != x else y
+
+
+#: exp_ftz's flush threshold: below it e^x < 2.6e-307 (n >= -1019 from here on, so both
+#: scalings below stay in the normal range).
+FTZ_THRESHOLD = -706.0
+
+
+@njit(cache=True, inline="always")
+def exp_ftz(x):  # pragma: no cover - compiled
+    """e^x with results below 2.6e-307 flushed to 0 (x < FTZ_THRESHOLD), else :func:`exp` bit for
+    bit: the form for sums of Gaussian lobes, whose exponents lambda (mu . l - 1) are <= 0 and
+    mostly far below -745 for sharp lobes. There :func:`exp` computes exact subnormals, and
+    producing a subnormal costs a microcode assist (measured on Zen 3: 5.9 ns per element
+    against 2.6 here), for terms that no sum of normal magnitude can see. Every result is
+    normal, so the scaling by 2^n is 2^(n - 1) (one normal float, for n up to 1024) times 2,
+    both exact, with fewer operations than :func:`exp`'s halves (2.2 against 3.4 ns per element
+    on x in [-20, 0]). Overflow gives inf, NaN gives NaN."""
+    xc = min(max(x, FTZ_THRESHOLD), _MAX)  # n in [-1019, 1024]
+    e, n = _reduced(xc)
+    y = e * float_from_bits((n + 1022) << 52) * 2.0
+    y = np.inf if x > _MAX else y
+    y = 0.0 if x < FTZ_THRESHOLD else y
     return x if x != x else y
 
 

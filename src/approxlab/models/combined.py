@@ -239,7 +239,7 @@ class CombinedMultiLobe(SGMixture):
         prepared = self._no_dirs if prepared is None else prepared
         out, dcross, dgram = np.empty(2), np.empty(p.shape[0]), np.empty(p.shape[0])
         args = (p, self._layout, self._albedo_or_nan(), self.offsets)
-        if not terms_kernel(*args, prepared.dirs_h, prepared.moments, gradient, out, dcross, dgram):
+        if not terms_kernel(*args, prepared.dirs_h, prepared.weights, gradient, out, dcross, dgram):
             self._reject(p)
         return float(out[0]), float(out[1]), dcross, dgram
 

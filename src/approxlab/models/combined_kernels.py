@@ -8,8 +8,9 @@ Jacobian (:func:`lobes_kernel`) and everything an L2 objective needs from them
 parameters) are compiled code, called once per evaluation.
 
 Summation order (no fast-math flags: every result is IEEE-deterministic): the cross term sums each
-lobe's exp(lambda_k (mu_k . l_n - 1)) c_n (1, l_n) over n in blocks of ``BLOCK`` directions, the
-block sums added in block order (a two-level sum, not a matrix product's order: the results
+lobe's exp(lambda_k (mu_k . l_n - 1)) c_n (1, l_n) over n in blocks of ``BLOCK`` directions (the
+product with c_n in the exp loop, the moments l_x, l_z in the sum loop), the block sums added in
+block order (a two-level sum, not a matrix product's order: the results
 differ from the numpy path by a few ulp of the sums' magnitudes). Every axis has y = 0, so the
 sums skip l_y and the y moment (their terms are exactly 0 in the chain rule).
 """
@@ -21,7 +22,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ..vector_math import exp as vexp
+from ..vector_math import exp_ftz
 from .base import exprel_scalar
 from .sg import FOUR_PI, _gram
 
@@ -160,8 +161,10 @@ def _chain(g_axes, g_lam, g_amp, dmu, dlam, damp, out):  # pragma: no cover - co
 
 
 @njit(cache=True, error_model="numpy")
-def _moment_sums(dirs_h, moments, mu, lam, m):  # pragma: no cover - compiled
-    """m[k] = sum_n exp(lambda_k (mu_k . l_n - 1)) c_n (1, l_x, -, l_z) (m[k, 2] left 0)."""
+def _moment_sums(dirs_h, c, mu, lam, m):  # pragma: no cover - compiled
+    """m[k] = sum_n exp(lambda_k (mu_k . l_n - 1)) c_n (1, l_x, -, l_z) (m[k, 2] left 0); the
+    exponentials flushed to 0 below 2.6e-307 (``vector_math.exp_ftz``: the exponents of sharp
+    lobes are mostly far below the normal range, where an exact exp makes slow subnormals)."""
     n_total = dirs_h.shape[1]
     buf = np.empty(BLOCK)
     m[:] = 0.0
@@ -170,13 +173,13 @@ def _moment_sums(dirs_h, moments, mu, lam, m):  # pragma: no cover - compiled
         for start in range(0, n_total, BLOCK):
             stop = min(start + BLOCK, n_total)
             for i in range(start, stop):  # branch-free: vectorized, exp included
-                buf[i - start] = vexp(wx * dirs_h[0, i] + wz * dirs_h[2, i] + w1)
+                buf[i - start] = exp_ftz(wx * dirs_h[0, i] + wz * dirs_h[2, i] + w1) * c[i]
             s0, s1, s3 = 0.0, 0.0, 0.0
             for i in range(start, stop):
                 g = buf[i - start]
-                s0 += g * moments[i, 0]
-                s1 += g * moments[i, 1]
-                s3 += g * moments[i, 3]
+                s0 += g
+                s1 += g * dirs_h[0, i]
+                s3 += g * dirs_h[2, i]
             m[k, 0] += s0
             m[k, 1] += s1
             m[k, 3] += s3
@@ -184,10 +187,10 @@ def _moment_sums(dirs_h, moments, mu, lam, m):  # pragma: no cover - compiled
 
 @njit(cache=True, error_model="numpy")
 def terms_kernel(
-    p, layout, albedo, offsets, dirs_h, moments, gradient, out, dcross, dgram
+    p, layout, albedo, offsets, dirs_h, weights, gradient, out, dcross, dgram
 ):  # pragma: no cover - compiled
     """The closed-form L2 objective's params-dependent terms: out = (cross, gram) with cross =
-    sum_n c_n g(l_n) over the prepared directions (``dirs_h`` (4, N), ``moments`` (N, 4) of
+    sum_n c_n g(l_n) over the prepared directions (``dirs_h`` (4, N) and ``weights`` c (N,) of
     :class:`~approxlab.models.sg.WeightedDirections`; N = 0 gives 0) and gram = int g^2, and, if
     ``gradient``, their gradients w.r.t. ``p`` in ``dcross`` and ``dgram``.
 
@@ -203,7 +206,7 @@ def terms_kernel(
     if not lobes_kernel(p, layout, albedo, offsets, mu, lam, amp, dmu, dlam, damp, gradient):
         return False
     m = np.empty((k_count, 4))
-    _moment_sums(dirs_h, moments, mu, lam, m)
+    _moment_sums(dirs_h, weights, mu, lam, m)
     cross = 0.0
     for k in range(k_count):
         cross += amp[k] * m[k, 0]

@@ -245,6 +245,7 @@ class WeightedDirections:
         self.dirs_h[:3] = d.T
         self.dirs_h[3] = 1.0
         self.moments = np.ascontiguousarray(np.column_stack([c, c[:, None] * d]))  # (N, 4)
+        self.weights = np.ascontiguousarray(c)  # c_n of the kept directions, for compiled sums
         self._buffer = np.empty((0, n))
 
     @property
