@@ -253,6 +253,40 @@ def test_mirrored_point_set_errors():
         points().folded()
 
 
+@pytest.mark.parametrize("mirror", [True, False])
+def test_prefix_is_the_smaller_draw_without_drawing(mirror):
+    """PointSet.prefix(counts) gives the set importance() draws with those counts and the same
+    seed: the same directions and f (Sobol prefixes, evaluated point by point) and the balance
+    weights of the smaller counts, to rounding."""
+
+    def draw(n, uniform):
+        strategies = [(ModelSampler(SYM_MODEL, SYM_PARAMS), n), (UniformSphere(), uniform)]
+        return PointSet.importance(sym_reference, strategies, seed=7, mirror=mirror)
+
+    big, small = draw(7168, 1024), draw(922, 102)
+    sub = big.prefix([922, 102])
+    assert sub.size == small.size == 1024 and sub.mirrored == mirror
+    assert [c for _, c in sub.strategies] == [922, 102]
+    np.testing.assert_array_equal(sub.dirs, small.dirs)
+    np.testing.assert_allclose(sub.f, small.f, rtol=1e-15, atol=0)
+    np.testing.assert_allclose(sub.weights, small.weights, rtol=1e-15, atol=0)
+    # a prefix of a prefix is the prefix
+    np.testing.assert_array_equal(sub.prefix([460, 50]).weights, big.prefix([460, 50]).weights)
+
+
+def test_prefix_errors():
+    p = mirrored_points()
+    with pytest.raises(ApproxlabError, match=r"'counts' of PointSet.prefix .* \[7168, 1024\] "
+                       r"\(even: the set is mirrored\); got \[7168, 1025\]"):  # fmt: skip
+        p.prefix([7168, 1025])
+    with pytest.raises(ApproxlabError, match="got \\[8000, 2\\]"):
+        p.prefix([8000, 2])
+    with pytest.raises(ApproxlabError, match="got \\[100\\]"):
+        p.prefix([100])
+    with pytest.raises(ApproxlabError, match=r"needs a set drawn by PointSet\.importance"):
+        PointSet(p.dirs, p.f, p.weights, p.reference, p.strategies, p.seed).prefix([2, 2])
+
+
 SYMMETRIC_CASES = {
     "sg-in-plane": (SphericalGaussian(in_plane=True), np.array([0.3, 9.0, 1.5])),
     "combined-free": (SYM_MODEL, np.array([0.2, 0.25, 8.0, 1.0, 1.5])),

@@ -60,9 +60,15 @@ def _stream_seeds(seed: int, count: int) -> list[int]:
 
 def _balance_weights(dirs: np.ndarray, strategies: Sequence[tuple[Sampler, int]], extra=None):
     """w = 1 / sum_j n_j p_j(l); ``extra`` adds n p(l) values of one more strategy."""
-    denom = np.zeros(dirs.shape[0])
-    for sampler, count in strategies:
-        denom += count * np.asarray(sampler.pdf(dirs), dtype=np.float64)
+    pdfs = [np.asarray(sampler.pdf(dirs), dtype=np.float64) for sampler, _ in strategies]
+    return _balance_from_pdfs(pdfs, [count for _, count in strategies], extra)
+
+
+def _balance_from_pdfs(pdfs: Sequence[np.ndarray], counts: Sequence[int], extra=None):
+    """The balance weights from each strategy's pdf values and point count."""
+    denom = np.zeros(pdfs[0].shape[0])
+    for pdf, count in zip(pdfs, counts, strict=True):
+        denom += count * pdf
     if extra is not None:
         denom += extra
     return np.divide(1.0, denom, out=np.zeros_like(denom), where=denom > 0)
@@ -92,6 +98,9 @@ class PointSet:
     strategies: tuple[tuple[Sampler, int], ...]
     seed: int
     mirrored: bool = False
+    #: each strategy's pdf at the drawn points (the first half of a mirrored set), (S, n), as
+    #: drawn by :meth:`importance`; what :meth:`prefix` re-weights with.
+    pdfs: np.ndarray | None = None
 
     @classmethod
     def importance(
@@ -133,11 +142,51 @@ class PointSet:
         f = np.asarray(reference(dirs), dtype=np.float64)
         if not np.all(np.isfinite(f)):
             raise ApproxlabError("The reference returned non-finite values on the point set.")
-        weights = _balance_weights(dirs, strategies)
+        pdfs = np.array(
+            [np.asarray(sampler.pdf(dirs), dtype=np.float64) for sampler, _ in strategies]
+        )
+        return cls._assemble(dirs, f, pdfs, reference, tuple(strategies), seed, bool(mirror))
+
+    @classmethod
+    def _assemble(cls, dirs, f, pdfs, reference, strategies, seed, mirror) -> PointSet:
+        """The set from its drawn points: balance weights, then the mirror images if mirrored."""
+        weights = _balance_from_pdfs(pdfs, [count for _, count in strategies])
         if mirror:
             dirs = np.concatenate([dirs, dirs * MIRROR_Y], axis=0)
             f, weights = np.concatenate([f, f]), np.concatenate([weights, weights])
-        return cls(dirs, f, weights, reference, tuple(strategies), seed, mirrored=bool(mirror))
+        return cls(dirs, f, weights, reference, strategies, seed, mirrored=mirror, pdfs=pdfs)
+
+    def prefix(self, counts: Sequence[int]) -> PointSet:
+        """The set :meth:`importance` would draw with the same seed and ``counts[j]`` points
+        from strategy j (at most its count here, even when mirrored), without drawing: each
+        strategy's scrambled Sobol points are a prefix of one sequence per seed
+        (``sphere.sobol_points``), so the smaller set is the first points of each strategy's
+        block here, f as stored, and balance weights of the smaller counts from the stored pdfs
+        (tests/test_fitting_objectives.py checks it against a fresh draw)."""
+        if self.pdfs is None:
+            raise ApproxlabError("PointSet.prefix needs a set drawn by PointSet.importance.")
+        counts = [int(c) for c in counts]
+        full = [count for _, count in self.strategies]
+        if len(counts) != len(full) or not all(
+            0 < c <= n and not (self.mirrored and c % 2) for c, n in zip(counts, full, strict=True)
+        ):
+            raise ApproxlabError(
+                f"The 'counts' of PointSet.prefix must give each strategy between 1 and its "
+                f"count {full}{' (even: the set is mirrored)' if self.mirrored else ''}; "
+                f"got {counts}."
+            )
+        half = 2 if self.mirrored else 1
+        starts = np.cumsum([0] + [n // half for n in full[:-1]])
+        index = np.concatenate(
+            [np.arange(s, s + c // half) for s, c in zip(starts, counts, strict=True)]
+        )
+        strategies = tuple(
+            (sampler, c) for (sampler, _), c in zip(self.strategies, counts, strict=True)
+        )
+        return self._assemble(
+            self.dirs[index], self.f[index], self.pdfs[:, index], self.reference, strategies,
+            self.seed, self.mirrored,
+        )  # fmt: skip
 
     @property
     def size(self) -> int:

@@ -199,12 +199,15 @@ class LobeFitProblem:
         the balance weights of the smaller counts."""
         roughness, mu = self._cell(coords)
         lobe = GGXLobe(roughness, mu, g2=self.g2)
+        counts = self.strategy_counts(samples)
+        strategies = list(zip([lobe, UniformSphere()][: len(counts)], counts, strict=True))
+        return PointSet.importance(lobe, strategies, seed=seed, mirror=self.mirror)
+
+    def strategy_counts(self, samples: int | None = None) -> list[int]:
+        """Points per strategy of a ``samples``-point set: [VNDF] or [VNDF, uniform]."""
         samples = self.samples if samples is None else samples
         n_uniform = self.uniform_count(samples)
-        strategies = [(lobe, samples - n_uniform)]
-        if n_uniform:
-            strategies.append((UniformSphere(), n_uniform))
-        return PointSet.importance(lobe, strategies, seed=seed, mirror=self.mirror)
+        return [samples - n_uniform] + ([n_uniform] if n_uniform else [])
 
     def uniform_count(self, samples: int | None = None) -> int:
         """The defensive uniform directions of a ``samples``-point set: samples x defensive,
@@ -224,11 +227,19 @@ class LobeFitProblem:
         return self.model
 
     def objective(
-        self, coords: Mapping[str, float], seed: int, *, samples: int | None = None, model=None
+        self,
+        coords: Mapping[str, float],
+        seed: int,
+        *,
+        samples: int | None = None,
+        model=None,
+        points: PointSet | None = None,
     ) -> LobeObjective:
         """The cell's objective on its point set (``samples``: a smaller subset, see
-        :meth:`point_set`; ``model``: the cell model to use, default bound to this set's albedo)."""
-        points = self.point_set(coords, seed, samples=samples)
+        :meth:`point_set`; ``points``: that set, already drawn; ``model``: the cell model to
+        use, default bound to this set's albedo)."""
+        if points is None:
+            points = self.point_set(coords, seed, samples=samples)
         return LobeObjective(
             self.cell_model(points.f1) if model is None else model,
             points,
@@ -253,21 +264,26 @@ class LobeFitProblem:
             constraints = (
                 integral_constraint(model, albedo, solve_for=self.solve_for, affine=True),
             )
+        rough = None
+        if self.coarse_samples:  # the same cell model (albedo of the full set), fewer points
+            subset = objective.points.prefix(self.strategy_counts(self.coarse_samples))
+            rough = self.objective(coords, seed, model=model, points=subset)
         scale, spent = np.ones(guess.size), 0
         if self.scaling == "jacobian" and hasattr(model, "eval_grad"):
-            points = objective.points
-            # the folded half where the objective folds (LobeObjective), else the point set
+            # On the coarse subset where there is one: a preconditioner needs the columns'
+            # magnitudes, not their last digits, and the model Jacobian on all 32768 directions
+            # cost ~4 ms of a ~40 ms cell (Combined(4)). The folded half where the objective
+            # folds (LobeObjective), else the point set.
+            source = objective if rough is None else rough
+            points = source.points
             dirs, _, weights = getattr(
-                objective, "quadrature_points", (points.dirs, points.f, points.weights)
+                source, "quadrature_points", (points.dirs, points.f, points.weights)
             )
             scale = jacobian_scale(model, guess, dirs, weights, bounds)
             spent = 1  # the model Jacobian at the guess
         lower, upper = (np.array(b, dtype=np.float64) for b in zip(*bounds, strict=True))
         scaled = ScaledObjective(objective, scale, lower, upper)
-        coarse = None
-        if self.coarse_samples:  # the same cell model (albedo of the full set), fewer points
-            rough = self.objective(coords, seed, samples=self.coarse_samples, model=model)
-            coarse = ScaledObjective(rough, scale, lower, upper)
+        coarse = None if rough is None else ScaledObjective(rough, scale, lower, upper)
         internal = scale_parameters(parameters, scale)
         starts, scanned = self.starts.starts(
             scaled,
