@@ -79,7 +79,7 @@ from scipy.stats import qmc
 from ..errors import ApproxlabError, check_choice, check_positive_int
 from ..references.ggx import G2_KINDS, lobe
 from ..references.sampling import pdf_vndf, sample_vndf
-from ..vector_math import float_from_bits
+from ..vector_math import float_bits, float_from_bits
 from .envmap import EnvMap
 from .envsampling import EnvSampler
 from .kernelmath import atan2, sincos_2pi
@@ -91,6 +91,12 @@ _HEURISTIC_CODE = {"power": 2, "balance": 1, "none": 0}
 _SAMPLER_CODE = {"sobol": 0, "independent": 1}
 _MASK32 = np.uint64(0xFFFFFFFF)
 _INV_2_32 = 1.0 / 4294967296.0
+# Integers in the block buffer are held as the float k + 1.5 * 2^52, whose bits are
+# _SHIFT_BITS + k (|k| < 2^51): the vectorized stages make them with one addition, the search
+# with one integer addition, and every reader gets k back with a bitcast and a subtraction
+# (_held_int), where int() of an exact float took a conversion of two uops and 7-8 cycles.
+_SHIFT = 6755399441055744.0
+_SHIFT_BITS = 0x4338000000000000
 
 
 @dataclass(frozen=True, eq=False)
@@ -271,6 +277,18 @@ def pixel_uniforms(
 
 
 @njit(cache=True, inline="always")
+def _hold(k):  # pragma: no cover - compiled
+    """The buffer's float for the integer k (see _SHIFT)."""
+    return float_from_bits(np.int64(k) + _SHIFT_BITS)
+
+
+@njit(cache=True, inline="always")
+def _held_int(x):  # pragma: no cover - compiled
+    """The integer that the buffer's float x holds (see _SHIFT)."""
+    return float_bits(x) - _SHIFT_BITS
+
+
+@njit(cache=True, inline="always")
 def _equirect(dx, dy, dz):  # pragma: no cover - compiled
     """(u, v) of a world direction (envmap.direction_to_equirect); acos(d_y / |d|) is taken as
     atan2(sqrt(d_x^2 + d_z^2), d_y), equal and better conditioned near the poles."""
@@ -400,22 +418,23 @@ def _emitter_search(buf, n, row_cdf, col_cdf, row_guide, col_guide, cos_edges, r
         i = _guided_at(row_cdf, 0, row_guide, 0, rcells, h, u2)
         t0 = _remainder(u2, row_cdf[i], row_cdf[i + 1])
         buf[_E_CT * _BATCH + t] = cos_edges[i] + t0 * (cos_edges[i + 1] - cos_edges[i])
-        buf[_E_ROW * _BATCH + t] = i
+        buf[_E_ROW * _BATCH + t] = _hold(i)
         g = i * (ccells + 1) + int(buf[(_U + 3) * _BATCH + t] * ccells)
-        buf[_E_COL * _BATCH + t] = g
+        buf[_E_COL * _BATCH + t] = _hold(g)
         _prefetch(col_guide, g)
     for t in range(min(n, _BATCH)):
-        base = int(buf[_E_ROW * _BATCH + t]) * (w + 1)
-        g = int(buf[_E_COL * _BATCH + t])
+        base = _held_int(buf[_E_ROW * _BATCH + t]) * (w + 1)
+        g = _held_int(buf[_E_COL * _BATCH + t])
         lo, hi = base + col_guide[g], min(base + col_guide[g + 1] + 1, base + w)
-        buf[_E_COL * _BATCH + t] = lo
-        buf[_E_HI * _BATCH + t] = hi
+        buf[_E_COL * _BATCH + t] = _hold(lo)
+        buf[_E_HI * _BATCH + t] = _hold(hi)
         _prefetch(col_cdf, lo)
         _prefetch(col_cdf, hi)
     for t in range(min(n, _BATCH)):
         u3 = buf[(_U + 3) * _BATCH + t]
-        i = int(buf[_E_ROW * _BATCH + t])
-        k = _search(col_cdf, int(buf[_E_COL * _BATCH + t]), int(buf[_E_HI * _BATCH + t]), u3)
+        i = _held_int(buf[_E_ROW * _BATCH + t])
+        lo, hi = _held_int(buf[_E_COL * _BATCH + t]), _held_int(buf[_E_HI * _BATCH + t])
+        k = _search(col_cdf, lo, hi, u3)
         lo, hi = col_cdf[k], col_cdf[k + 1]
         t1 = _remainder(u3, lo, hi)
         j = k - i * (w + 1)
@@ -498,8 +517,8 @@ def _tap_values(u, v, h, w):  # pragma: no cover - compiled
     column, and the fractions (fx, fy). Arithmetic only, so the direction stages compute them
     vectorized and the lookups only load. (The stages store them: an inlined helper that
     stores into the block buffer itself stops LLVM from vectorizing the loop.) All in floating
-    point, every value an exact integer: AVX2 has no packed conversion between float64 and
-    int64, and int() here made LLVM convert lane by lane."""
+    point, the three integers held as _SHIFT + k (read back by _held_int): AVX2 has no packed
+    conversion between float64 and int64, and int() here made LLVM convert lane by lane."""
     wf, hf = float(w), float(h)
     x = u * wf - 0.5
     y = min(max(v * hf - 0.5, 0.0), hf - 1.0)
@@ -508,15 +527,15 @@ def _tap_values(u, v, h, w):  # pragma: no cover - compiled
     j0 = x0 + wf if x0 < 0.0 else x0  # x >= -0.5, so x0 >= -1
     di = wf if y0 + 1.0 <= hf - 1.0 else 0.0  # row i0 + 1, clamped to the last row
     dj = -j0 if j0 + 1.0 >= wf else 1.0  # column j0 + 1, periodic
-    return y0 * wf + j0, di, dj, x - x0, y - y0
+    return (y0 * wf + j0) + _SHIFT, di + _SHIFT, dj + _SHIFT, x - x0, y - y0
 
 
 @njit(cache=True, inline="always")
 def _texel_index(u, v, h, w):  # pragma: no cover - compiled
-    """Flat index (as a float) of the texel holding (u, v) in [0, 1]^2 (EnvSampler._texel_of):
-    floor, not int(), for the reason of _tap_values."""
+    """Flat index (held as _SHIFT + k) of the texel holding (u, v) in [0, 1]^2
+    (EnvSampler._texel_of): floor, not int(), for the reason of _tap_values."""
     wf, hf = float(w), float(h)
-    return min(np.floor(v * hf), hf - 1.0) * wf + min(np.floor(u * wf), wf - 1.0)
+    return (min(np.floor(v * hf), hf - 1.0) * wf + min(np.floor(u * wf), wf - 1.0)) + _SHIFT
 
 
 @njit(cache=True, error_model="numpy")
@@ -524,8 +543,8 @@ def _prefetch_stage(buf, n, rec, row):  # pragma: no cover - compiled
     """Cache hints for the texel records (flat, 4 floats each) of the taps in rows row ..,
     issued a stage ahead of the lookups so that their misses overlap with other work."""
     for t in range(min(n, _BATCH)):
-        k = int(buf[row * _BATCH + t])
-        di, dj = int(buf[(row + 1) * _BATCH + t]), int(buf[(row + 2) * _BATCH + t])
+        k = _held_int(buf[row * _BATCH + t])
+        di, dj = _held_int(buf[(row + 1) * _BATCH + t]), _held_int(buf[(row + 2) * _BATCH + t])
         _prefetch(rec, 4 * k)
         _prefetch(rec, 4 * (k + di))
         _prefetch(rec, 4 * (k + dj))  # the same 64-byte line as k three times in four
@@ -576,8 +595,8 @@ def _bilinear_rgb(typingctx, rec, a, b, c, d, w00, w01, w10, w11):  # pragma: no
 def _lookup(buf, t, rec, row, weight, vdoth, use_f0, f0r, f0g, f0b):  # pragma: no cover
     """weight L (x Schlick's F(v.h) per channel), L being EnvMap.lookup from the flat texel
     records' RGB at the taps of rows row .. (_tap_values)."""
-    k = 4 * int(buf[row * _BATCH + t])
-    di, dj = 4 * int(buf[(row + 1) * _BATCH + t]), 4 * int(buf[(row + 2) * _BATCH + t])
+    k = 4 * _held_int(buf[row * _BATCH + t])
+    di, dj = 4 * _held_int(buf[(row + 1) * _BATCH + t]), 4 * _held_int(buf[(row + 2) * _BATCH + t])
     fx, fy = buf[(row + 3) * _BATCH + t], buf[(row + 4) * _BATCH + t]
     w00, w01 = (1.0 - fx) * (1.0 - fy), fx * (1.0 - fy)
     w10, w11 = (1.0 - fx) * fy, fx * fy
@@ -608,7 +627,7 @@ def _shade_stage(buf, n, rec, heuristic, use_f0, f0r, f0g, f0b):  # pragma: no c
     The emitter lookups run in a second loop over the block, so that the records of its taps,
     requested just before this stage, have the BSDF lookups' time to arrive."""
     for t in range(min(n, _BATCH)):
-        pe = np.float64(rec[4 * int(buf[_B_TEX * _BATCH + t]) + 3])
+        pe = np.float64(rec[4 * _held_int(buf[_B_TEX * _BATCH + t]) + 3])
         ratio = buf[_B_RATIO * _BATCH + t]
         hw = _heuristic(buf[_B_PDF * _BATCH + t], pe, heuristic)
         weight = hw * ratio if ratio > 0.0 else 0.0
