@@ -156,14 +156,17 @@ def _owen_reversed(x_reversed, seed):  # pragma: no cover - compiled
     order each bit is flipped by a hash of the same and more significant original bits only
     (additions and multiplications carry upwards), which is exactly an Owen scramble with
     hash-drawn flips. The Sobol table is stored reversed, so one reversal per draw remains.
-    All products are taken mod 2^32 (int64 arithmetic masked to the low 32 bits).
+    All products are taken mod 2^32 (int64 arithmetic masked to the low 32 bits). Each
+    product is masked before the xor, so that x provably stays below 2^32 and LLVM multiplies
+    with one vpmuludq (32 x 32 -> 64 bits) instead of AVX2's three-multiply emulation of a
+    64-bit product (masking after the xor lets it drop the masks and lose that fact).
     """
     m = 0xFFFFFFFF
     x = (x_reversed + seed) & m
-    x = (x ^ (x * 0x6C50B47C)) & m
-    x = (x ^ (x * 0xB82F1E52)) & m
-    x = (x ^ (x * 0xC7AFE638)) & m
-    x = (x ^ (x * 0x8D22F6E6)) & m
+    x = x ^ ((x * 0x6C50B47C) & m)
+    x = x ^ ((x * 0xB82F1E52) & m)
+    x = x ^ ((x * 0xC7AFE638) & m)
+    x = x ^ ((x * 0x8D22F6E6) & m)
     return _u32_to_float(_reverse32(x)) * _INV_2_32
 
 
