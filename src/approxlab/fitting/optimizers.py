@@ -225,6 +225,12 @@ class Run:
     def fun_and_grad(self, z: np.ndarray) -> tuple[float, np.ndarray]:
         """Value and exact gradient in z (chain rule through the parameter map)."""
         self._spend()
+        if self.map.identity:  # x = z and d x / d z = I (the common case of a lobe fit)
+            x = np.array(z, dtype=np.float64)
+            value, gx = self.objective.value_and_grad(x)
+            self.njev += 1
+            self._record(x, float(value))
+            return float(value), np.array(gx, dtype=np.float64)
         x, jac = self.map.full_and_jacobian(z)
         value, gx = self.objective.value_and_grad(x)
         self.njev += 1

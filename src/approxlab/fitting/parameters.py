@@ -367,6 +367,14 @@ class ParameterMap:
         self._diag = (self.free, np.arange(self.size))
         self._ones = np.ones(self.size)
         self._ones.flags.writeable = False
+        #: z is the full vector itself (every parameter free, untied, not transformed): the
+        #: map is a copy and its Jacobian the identity, which callers may skip.
+        self.identity = (
+            not transform
+            and not self.solved
+            and not self._ties
+            and np.array_equal(self.free, np.arange(self.base.size))
+        )
 
     @property
     def size(self) -> int:
