@@ -213,7 +213,7 @@ _S1, _S2 = 29, 32
 _ROWS = 35
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _uniform_stage(points, k0, n, pixel, seed, seeds, sampler, buf):  # pragma: no cover
     """Rows _U + d of ``buf``: dimension d of samples k0 .. k0 + n - 1 of ``pixel``, in [0, 1).
 
@@ -275,7 +275,10 @@ def pixel_uniforms(
 # ---------------------------------------------------------------------------------------------
 # The stages. Arithmetic stages are branch-free loops (selects, no early exits, no calls but
 # sqrt), so that LLVM vectorizes them; the two that load from the map or search its CDFs are
-# separate, so that their independent loads overlap.
+# separate, so that their independent loads overlap. All stages (and _uniform_stage) are
+# compiled without numba's reference counting (_nrt=False: they allocate nothing and keep no
+# reference): with it, each call took an atomic incref and decref per array argument, ~100 per
+# block, on counters that both threads share.
 # ---------------------------------------------------------------------------------------------
 
 
@@ -316,7 +319,7 @@ def _ndf_ratio(vx, vy, vz, qv, a2, separable, hx, hy, hz, lx, ly, lz):  # pragma
     return d, ratio
 
 
-@njit(cache=True, error_model="numpy", fastmath={"contract"})
+@njit(cache=True, error_model="numpy", _nrt=False, fastmath={"contract"})
 def _bsdf_stage(buf, n, R, vx, vy, vz, alpha, a2, qv, separable, h, w):  # pragma: no cover
     """VNDF directions (Heitz 2018, as references.sampling writes it) from rows _U, _U + 1:
     rows _B_*: f / p_b (0 where invalid), p_b, equirect (u, v) of the world direction, v.h.
@@ -401,7 +404,7 @@ def _remainder(u, lo, hi):  # pragma: no cover - compiled
     return min(max((u - lo) / (hi - lo), 0.0), 1.0) if hi > lo else 0.0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _emitter_search(buf, n, row_cdf, col_cdf, row_guide, col_guide, cos_edges, row_density,
                     w):  # fmt: skip  # pragma: no cover - compiled
     """The inversion of envsampling.EnvSampler.sample from rows _U + 2, _U + 3: the texel's
@@ -445,7 +448,7 @@ def _emitter_search(buf, n, row_cdf, col_cdf, row_guide, col_guide, cos_edges, r
         buf[_E_PE * _BATCH + t] = (hi - lo) * row_density[i]
 
 
-@njit(cache=True, error_model="numpy", fastmath={"contract"})
+@njit(cache=True, error_model="numpy", _nrt=False, fastmath={"contract"})
 def _emitter_stage(buf, n, R, vx, vy, vz, a2, qv, separable, h, w, heuristic):  # pragma: no cover
     """Emitter directions from rows _E_CT, _E_U (uniform in solid angle inside the texel): rows
     _E_WRATIO (MIS weight times f / p_e, 0 where invalid), _E_VH and the taps.
@@ -541,7 +544,7 @@ def _texel_index(u, v, h, w):  # pragma: no cover - compiled
     return (min(np.floor(v * hf), hf - 1.0) * wf + min(np.floor(u * wf), wf - 1.0)) + _SHIFT
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _prefetch_stage(buf, n, rec, row):  # pragma: no cover - compiled
     """Cache hints for the texel records (flat, 4 floats each) of the taps in rows row ..,
     issued a stage ahead of the lookups so that their misses overlap with other work."""
@@ -615,7 +618,7 @@ def _lookup(buf, t, rec, row, weight, vdoth, use_f0, f0r, f0g, f0b):  # pragma: 
     return r * weight, g * weight, b * weight
 
 
-@njit(cache=True, error_model="numpy", fastmath={"contract"})
+@njit(cache=True, error_model="numpy", _nrt=False, fastmath={"contract"})
 def _shade_stage(buf, n, rec, heuristic, use_f0, f0r, f0g, f0b):  # pragma: no cover - compiled
     """Rows _Y: each sample's Y, the MIS-weighted L f / p (x Schlick's F) of the BSDF technique
     plus (unless ``heuristic`` is 0, BSDF only) the emitter technique's: the stage that reads
@@ -650,7 +653,7 @@ def _shade_stage(buf, n, rec, heuristic, use_f0, f0r, f0g, f0b):  # pragma: no c
         buf[(_Y + 2) * _BATCH + t] += b
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _accumulate_stage(buf, n):  # pragma: no cover - compiled
     """Rows _S1, _S2 += Y, Y^2, lane by lane: vectorized sums, where one running sum per
     channel was a chain of dependent additions (~30 cycles per sample). The kernel adds the
