@@ -304,19 +304,21 @@ def _equirect(dx, dy, dz):  # pragma: no cover - compiled
 
 
 @njit(cache=True, inline="always")
-def _ndf_ratio(vx, vy, vz, qv, a2, separable, hx, hy, hz, lx, ly, lz):  # pragma: no cover
-    """(D(h), f / p_b) for unit h and l = reflect(v, h), in the forms of references.ggx with
-    q(w) = |w_z| (1 + 2 Lambda(w)): f = D G2 / (4 v_z), p_b = D G1(v) / (4 v_z), so
-    f / p_b = G2 / G1(v) = l_z (v_z + q_v) / (q_v l_z + q_l v_z) (height-correlated) or
-    G1(l) = 2 l_z / (l_z + q_l) (separable). D is 0 for h_z <= 0."""
+def _pdf_ratio(vx, vy, vz, qv, a2, cpb, separable, hx, hy, hz, lx, ly, lz):  # pragma: no cover
+    """(p_b, f / p_b) for unit h and l = reflect(v, h), in the forms of references.ggx with
+    q(w) = |w_z| (1 + 2 Lambda(w)): f = D G2 / (4 v_z), p_b = D G1(v) / (4 v_z)
+    = D / (2 (v_z + q_v)), so f / p_b = G2 / G1(v) = l_z (v_z + q_v) / (q_v l_z + q_l v_z)
+    (height-correlated) or G1(l) = 2 l_z / (l_z + q_l) (separable). D = a2 / (pi dd^2) is 0 for
+    h_z <= 0; ``cpb`` = a2 / (2 pi (v_z + q_v)) is the pixel's constant, so that p_b takes one
+    division (the direction stages are bound by their divisions and square roots)."""
     dd = hx * hx + hy * hy + a2 * hz * hz
-    d = a2 / (np.pi * dd * dd) if hz > 0.0 else 0.0
+    pb = cpb / (dd * dd) if hz > 0.0 else 0.0
     ql = np.sqrt(lz * lz + a2 * (lx * lx + ly * ly))
     if separable:
         ratio = 2.0 * lz / (lz + ql)
     else:
         ratio = lz * (vz + qv) / (qv * lz + ql * vz)
-    return d, ratio
+    return pb, ratio
 
 
 @njit(cache=True, error_model="numpy", _nrt=False, fastmath={"contract"})
@@ -336,7 +338,7 @@ def _bsdf_stage(buf, n, R, vx, vy, vz, alpha, a2, qv, separable, h, w):  # pragm
         ax, ay = 1.0, 0.0
     bx, by, bz = -sz * ay, sz * ax, sx * ay - sy * ax  # s x (ax, ay, 0)
     s = 0.5 * (1.0 + sz)
-    den2 = 2.0 * (vz + qv)
+    cpb = a2 / (2.0 * np.pi * (vz + qv))  # p_b = cpb / dd^2 (_pdf_ratio)
     r00, r01, r02 = R[0, 0], R[0, 1], R[0, 2]
     r10, r11, r12 = R[1, 0], R[1, 1], R[1, 2]
     r20, r21, r22 = R[2, 0], R[2, 1], R[2, 2]
@@ -354,10 +356,10 @@ def _bsdf_stage(buf, n, R, vx, vy, vz, alpha, a2, qv, separable, h, w):  # pragm
         hx, hy, hz = mx * inv, my * inv, mz * inv
         vh = vx * hx + vy * hy + vz * hz
         lx, ly, lz = 2.0 * vh * hx - vx, 2.0 * vh * hy - vy, 2.0 * vh * hz - vz
-        d, ratio = _ndf_ratio(vx, vy, vz, qv, a2, separable, hx, hy, hz, lx, ly, lz)
-        ok = (lz > 0.0) & (d > 0.0) & (vh > 0.0) & (ratio > 0.0)
+        pb, ratio = _pdf_ratio(vx, vy, vz, qv, a2, cpb, separable, hx, hy, hz, lx, ly, lz)
+        ok = (lz > 0.0) & (pb > 0.0) & (vh > 0.0) & (ratio > 0.0)
         buf[_B_RATIO * _BATCH + t] = ratio if ok else 0.0
-        buf[_B_PDF * _BATCH + t] = d / den2
+        buf[_B_PDF * _BATCH + t] = pb
         buf[_B_VH * _BATCH + t] = vh
         eu, ev = _equirect(
             r00 * lx + r10 * ly + r20 * lz,
@@ -456,7 +458,7 @@ def _emitter_stage(buf, n, R, vx, vy, vz, a2, qv, separable, h, w, heuristic):  
     The weight is taken here, vectorized, rather than in the shade stage: its p_e, the
     records' float32 copy of the sampled texel's pdf, is the exact p_e rounded to float32
     (EnvSampler.texel_pdf is the very product of _emitter_search), so no load is needed."""
-    den2 = 2.0 * (vz + qv)
+    cpb = a2 / (2.0 * np.pi * (vz + qv))  # p_b = cpb / dd^2 (_pdf_ratio)
     r00, r01, r02 = R[0, 0], R[0, 1], R[0, 2]
     r10, r11, r12 = R[1, 0], R[1, 1], R[1, 2]
     r20, r21, r22 = R[2, 0], R[2, 1], R[2, 2]
@@ -476,15 +478,24 @@ def _emitter_stage(buf, n, R, vx, vy, vz, a2, qv, separable, h, w, heuristic):  
         hn = np.sqrt(mx * mx + my * my + mz * mz)
         inv = 1.0 / hn if hn > 0.0 else 0.0
         hx, hy, hz = mx * inv, my * inv, mz * inv
-        d, ratio = _ndf_ratio(vx, vy, vz, qv, a2, separable, hx, hy, hz, lx, ly, lz)
-        pb = d / den2
+        pb, ratio = _pdf_ratio(vx, vy, vz, qv, a2, cpb, separable, hx, hy, hz, lx, ly, lz)
         pe = buf[_E_PE * _BATCH + t]
         # f / p_e = (f / p_b) p_b / p_e, f = ratio * p_b; valid where l_z, p_e and f are > 0.
         f = ratio * pb
         ok = (lz > 0.0) & (pe > 0.0) & (f > 0.0)
-        hw = _heuristic(np.float64(np.float32(pe)), pb, heuristic)
-        buf[_E_WRATIO * _BATCH + t] = hw * (f / pe) if ok else 0.0
+        num, den = _heuristic_terms(np.float64(np.float32(pe)), pb, heuristic)
+        buf[_E_WRATIO * _BATCH + t] = (f * num) / (pe * den) if ok else 0.0
         buf[_E_VH * _BATCH + t] = vx * hx + vy * hy + vz * hz
+
+
+@njit(cache=True, inline="always")
+def _heuristic_terms(p_this, p_other, code):  # pragma: no cover - compiled
+    """The MIS weight _heuristic(p_this, p_other, code) as (numerator, denominator), for code
+    1 or 2: a stage that divides by another factor as well takes one division for both."""
+    if code == 1:
+        return p_this, p_this + p_other
+    a, b = p_this * p_this, p_other * p_other
+    return a, a + b
 
 
 @njit(cache=True, inline="always")
