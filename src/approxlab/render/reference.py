@@ -192,8 +192,9 @@ def _pixel_seeds(seed, pixel, seeds):  # pragma: no cover - compiled
 # without runtime alias checks; separate arrays per quantity defeated it.
 # ---------------------------------------------------------------------------------------------
 
-#: Samples per block.
-_BATCH = 128
+#: Samples per block: 64 keeps the buffer (_ROWS x 64 floats, 18 KB) in the 32 KB L1 beside
+#: the records that the prefetches bring in (128 measured 3-5% slower, 256 slower still, 32 3%).
+_BATCH = 64
 #: Pixels per dynamically scheduled chunk of the parallel loop.
 _CHUNK = 16
 _U = 0  # rows 0-3: the sample points, dimension d in row d
