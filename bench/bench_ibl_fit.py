@@ -3,8 +3,8 @@ amplitude, 32768 directions) on 2 cores, each against the naive baseline
 (bench/_lobe_baseline.py) on a subset of its cells in the same run.
 
 The engine's fit: L-BFGS-B (bench_sg_sweep.ENGINE_OPTIONS) with exact gradients in scaled
-coordinates, from the guess (refined on a 2048-direction subset first, COARSE_SAMPLES) and the
-neighbour's solution along cos_theta, on y-mirrored point sets folded in half.
+coordinates, from the guess and the neighbour's solution along cos_theta, both refined on a
+2048-direction subset first (COARSE_SAMPLES), on y-mirrored point sets folded in half.
 APPROXLAB_BENCH_GRID / _SUBSET shrink the run.
 """
 
@@ -28,10 +28,10 @@ def _sg_bench():
     return module
 
 
-#: The cold guess start is refined on the first 2048 directions of the cell's (mirrored) set and
-#: polished on all 32768 only where it can beat the continuation (LobeFitProblem.coarse_samples):
-#: 12 x 12, one process, CPU per cell: free 39.1 -> 26.5 ms, equal-energy 26.1 -> 20.9 ms
-#: (docs/ibl-fitting.md). The point sets are y-mirrored and folded (the LobeFitProblem default).
+#: Every start (guess, continuation) is refined on the first 2048 directions of the cell's
+#: (mirrored) set and only the lowest is polished on all 32768 (LobeFitProblem.coarse_samples;
+#: docs/ibl-fitting.md measures each step). The point sets are y-mirrored and folded (the
+#: LobeFitProblem default).
 COARSE_SAMPLES = 2048
 
 

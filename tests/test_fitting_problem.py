@@ -271,11 +271,12 @@ def test_coarse_cold_start_on_a_subset_reaches_the_full_fit():
     a, b = coarse.fit_cell(CELL, None, 5), full.fit_cell(CELL, None, 5)
     assert a.fun == pytest.approx(b.fun, rel=1e-9)
     np.testing.assert_allclose(a.x, b.x, rtol=1e-5)
-    # With a hint at the minimum the coarse guess cannot beat it and is not polished: the
-    # continuation wins, and the cell costs the hint's fit + the coarse fit + one check.
+    # With a hint at the minimum both starts are refined on the subset (to the same coarse
+    # minimum here), valued on the full set, and one is polished: the same minimum again.
     hinted = coarse.fit_cell(CELL, b.x, 5)
-    assert hinted.start == "continuation" and hinted.starts == ("guess", "continuation")
+    assert hinted.starts == ("guess", "continuation")
     assert hinted.fun == pytest.approx(b.fun, rel=1e-9)
+    np.testing.assert_allclose(hinted.x, b.x, rtol=1e-5)
 
 
 def test_coarse_samples_errors():

@@ -94,34 +94,75 @@ def test_plan_errors():
 
 
 class _Wells(Objective):
-    """(x^2 - 1)^2 + tilt x: two basins, the one at x ~ -1 lower for tilt > 0."""
+    """(x^2 - 1)^2 + tilt x + offset: two basins, the one at x ~ -1 lower for tilt > 0."""
 
     has_gradient = True
 
-    def __init__(self, tilt: float) -> None:
-        self.tilt, self.calls = tilt, 0
+    def __init__(self, tilt: float, offset: float = 0.0) -> None:
+        self.tilt, self.offset, self.calls = tilt, offset, 0
 
     def value(self, x):
         self.calls += 1
-        return float((x[0] ** 2 - 1.0) ** 2 + self.tilt * x[0])
+        return float((x[0] ** 2 - 1.0) ** 2 + self.tilt * x[0] + self.offset)
 
     def value_and_grad(self, x):
-        return self.value(x), np.array([4.0 * x[0] * (x[0] ** 2 - 1.0) + self.tilt])
+        return self.value(x), self.grad(x)
+
+    def grad(self, x):
+        return np.array([4.0 * x[0] * (x[0] ** 2 - 1.0) + self.tilt])
 
 
-@pytest.mark.parametrize("guess, hint, polished", [(-0.8, 0.9, True), (0.8, -0.9, False)])
-def test_coarse_cold_starts_are_polished_only_where_they_can_win(guess, hint, polished):
+WELL_PARAMS = Parameters.from_values(("x",), [0.0], [(-2.0, 2.0)])
+
+
+def _coarse_fit(full, coarse, *xs):
+    labels = ["guess", "continuation", "scan-1"][: len(xs)]
+    starts = [Start(label, np.array([x])) for label, x in zip(labels, xs, strict=True)]
+    best, results = fit_from_starts(full, WELL_PARAMS, starts, "lbfgsb", coarse=coarse)
+    return best, results, full.calls  # the calls before the checks below evaluate full again
+
+
+@pytest.mark.parametrize("guess, hint, winner", [(-0.8, 0.9, "guess"), (0.8, -0.9, "continuation")])
+def test_coarse_first_refines_every_start_and_polishes_only_the_lowest(guess, hint, winner):
     full, coarse = _Wells(0.3), _Wells(0.31)  # the coarse estimate: a slightly other tilt
-    params = Parameters.from_values(("x",), [0.0], [(-2.0, 2.0)])
-    starts = [Start("guess", np.array([guess])), Start("continuation", np.array([hint]))]
-    best, results = fit_from_starts(full, params, starts, "lbfgsb", coarse=coarse)
-    # The lower basin (x ~ -1.04, value ~ -0.30) wins either way, on the full objective.
-    assert best.x[0] == pytest.approx(-1.0359, abs=1e-3) and best.fun == pytest.approx(
-        full.value(best.x)
-    )
-    assert best.start == ("guess" if polished else "continuation")
-    guess_result = results[0]
-    assert guess_result.fun == pytest.approx(full.value(guess_result.x))  # a full-set value
-    # The full objective ran for the continuation, the one check and (if polished) the polish.
-    assert best.nfev == sum(r.nfev for r in results) and coarse.calls > 0
-    assert full.calls == results[1].nfev + 1 + (guess_result.nfev - coarse.calls - 1) + 2
+    best, results, full_calls = _coarse_fit(full, coarse, guess, hint)
+    # The lower basin (x ~ -1.04, value ~ -0.30) wins either way, polished on the full objective.
+    assert best.start == winner
+    assert best.x[0] == pytest.approx(-1.0359, abs=1e-3)
+    assert abs(full.grad(best.x)[0]) < 1e-6
+    # The other start stays at its coarse minimum (the upper basin, ~0.6 higher: not polished)
+    # and carries its full value.
+    other = results[1 if winner == "guess" else 0]
+    assert other.x[0] == pytest.approx(0.96, abs=0.02)
+    assert abs(coarse.grad(other.x)[0]) < 1e-6 < abs(full.grad(other.x)[0])
+    for r in results:
+        assert r.fun == pytest.approx(full.value(r.x), rel=1e-15)
+    # Every evaluation counted once: the coarse fits, one full check per start, one polish.
+    assert best.nfev == sum(r.nfev for r in results) == coarse.calls + full_calls
+    polished = results[0 if winner == "guess" else 1]
+    assert full_calls == 2 + (polished.nfev - 1 - (coarse.calls - (other.nfev - 1)))
+
+
+def test_coarse_minima_of_one_basin_are_polished_once():
+    full, coarse = _Wells(0.3), _Wells(0.31)
+    best, results, _ = _coarse_fit(full, coarse, -0.8, -1.3)
+    # both reach the coarse minimum ~ -1.0367; the lower is polished to the full one, ~ -1.0359
+    polished = [abs(full.grad(r.x)[0]) < 1e-6 for r in results]
+    assert sorted(polished) == [False, True]
+    assert abs(coarse.grad(results[polished.index(False)].x)[0]) < 1e-6
+    assert best.x[0] == pytest.approx(-1.0359, abs=1e-3)
+
+
+def test_distinct_coarse_minima_within_the_margin_are_both_polished():
+    # Basins whose full values at the coarse minima are 4e-4 apart on a value ~1: within
+    # POLISH_MARGIN (1e-3), so both get polished (the coarse estimate, of opposite tilt, even
+    # ranks them the other way round); the lower full minimum wins.
+    full, coarse = _Wells(2e-4, offset=1.0), _Wells(-2e-4, offset=1.0)
+    best, results, _ = _coarse_fit(full, coarse, -0.9, 0.9)
+    assert all(abs(full.grad(r.x)[0]) < 1e-6 for r in results)
+    assert best.start == "guess" and best.x[0] == pytest.approx(-1.0, abs=1e-3)
+    # 2 % apart (tilt 1e-2): the full values decide, and only the lower one is polished.
+    full, coarse = _Wells(1e-2, offset=1.0), _Wells(-1e-2, offset=1.0)
+    best, results, _ = _coarse_fit(full, coarse, -0.9, 0.9)
+    assert [abs(full.grad(r.x)[0]) < 1e-6 for r in results] == [True, False]
+    assert best.start == "guess" and best.x[0] == pytest.approx(-1.0, abs=1e-2)

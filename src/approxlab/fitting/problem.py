@@ -85,11 +85,13 @@ class LobeFitProblem:
     ``samples`` must be even). Plane-symmetric models (``model.plane_symmetric``) are then fitted
     on the folded half (see ``LobeObjective``): the same objective at half the model evaluations.
 
-    ``coarse_samples=n`` (0: off) refines the cold starts (guess, scan) on the first n points of
-    the cell's point set (a subset: the same seed, see :meth:`point_set`) and polishes one on the
-    full set only where it can beat the continuation (``starts.fit_from_starts(coarse=...)``):
-    the cold start costs most of a cell's evaluations and usually ends in the continuation's
-    basin. The objective (norm, relative scale) is the full set's; the reported error too.
+    ``coarse_samples=n`` (0: off) refines every start (guess, scan, continuation) on the first n
+    points of the cell's point set (the same seed: :meth:`PointSet.prefix`), values each coarse
+    minimum on the full set and polishes only the lowest there (``starts.fit_from_starts(
+    coarse=...)``): the starts cost most of a cell's evaluations and usually end in one basin,
+    so the full set runs one local fit per cell instead of one per start. The Jacobian scale is
+    computed on the subset too. The objective (norm, relative scale) is the full set's; the
+    reported error too.
     """
 
     def __init__(

@@ -119,6 +119,16 @@ class StartPlan:
         return out, spent
 
 
+#: Coarse minima closer than this in every internal coordinate are one minimum and polished once
+#: (in the Jacobian-scaled coordinates of a lobe fit a unit step changes the model by about its
+#: own L2 norm: 1e-2 is a 1 % change, within the coarse estimate's own error).
+MERGE_TOL = 1e-2
+#: A distinct coarse minimum is polished as well when its full value is within this (relative)
+#: of the lowest one's: the polish moves the value by ~3e-4 relative (median; 72 Combined(4)
+#: cells, 2048 of 32768 directions), so a second basin that close could still end lower.
+POLISH_MARGIN = 1e-3
+
+
 def fit_from_starts(
     objective: Objective,
     parameters: Parameters,
@@ -138,14 +148,16 @@ def fit_from_starts(
     ``extra_nfev`` (e.g. the scan), and the individual results.
 
     ``coarse``: a cheaper estimate of the same objective (e.g. the same integral on a subset of
-    the point set). Cold starts (every start but the continuation) are then refined on it first,
-    the continuation on ``objective``; a coarse result is polished on ``objective`` only where it
-    can win: when there is no full result yet, or when its full value is already below the best
-    full result (each such check costs one evaluation, counted). The lowest full value still wins.
-    What is given up: a cold start whose coarse minimum lies in another basin within the polish
-    gain of the best (the objective drop from the coarse minimum to the full one; measured on 72
-    Combined(4) cells with 2048 of 32768 directions: median 3e-4, p90 1.6e-3, max 9e-3 relative),
-    and a coarse fit that ends in another basin than a full-set fit from the same start would.
+    the point set). Every start is then refined on it first; each coarse minimum is valued on
+    ``objective`` (one evaluation each, counted), and only the lowest is polished on
+    ``objective``, with any other distinct minimum (farther than MERGE_TOL from every lower one)
+    whose full value is within POLISH_MARGIN of it. The lowest full value wins. The full
+    objective then runs one local fit per cell instead of one per start: a fit from the
+    neighbour's solution takes ~31 full evaluations (Combined(4), 32768 directions), a polish
+    from a coarse minimum ~20-24. What is given up: a start whose coarse minimum lies in another
+    basin whose full value is more than POLISH_MARGIN above the best one's but would end lower
+    after polishing (measured on a 32 x 32 Combined(4) free table against polishing every start:
+    no cell worse by more than 3e-5 relative, docs/ibl-fitting.md).
     """
     if not starts:
         raise ApproxlabError("The 'starts' parameter of fit_from_starts must not be empty.")
@@ -164,31 +176,13 @@ def fit_from_starts(
             start=label,
         )
 
-    pending = []  # (position, coarse result) of the cold starts, when coarse
-    unpolished = set()  # positions holding a coarse result (never the winner of a tie)
-    results: list[FitResult | None] = []
-    for start, s in zip(starts, seeds, strict=True):
-        if coarse is not None and start.label != "continuation":
-            pending.append((len(results), run(coarse, start.x, int(s), start.label)))
-            results.append(None)
-        else:
-            results.append(run(objective, start.x, int(s), start.label))
-    for position, rough in pending:
-        done = [r.fun for r in results if r is not None]
-        checked = 0
-        if done:
-            value, checked = float(objective.value(rough.x)), 1
-            if not value < min(done):
-                results[position] = replace(rough, fun=value, nfev=rough.nfev + 1)
-                unpolished.add(position)
-                continue
-        polish = run(objective, rough.x, int(seeds[position]), rough.start)
-        results[position] = replace(
-            polish,
-            nfev=polish.nfev + rough.nfev + checked,
-            njev=polish.njev + rough.njev,
-            nit=polish.nit + rough.nit,
-        )
+    if coarse is None:
+        results = [
+            run(objective, st.x, int(s), st.label) for st, s in zip(starts, seeds, strict=True)
+        ]
+        unpolished: set[int] = set()
+    else:
+        results, unpolished = _coarse_then_polish(objective, coarse, starts, seeds, run)
     # min keeps the first of equal values; a coarse result, not refined on objective, loses ties
     best = results[min(range(len(results)), key=lambda i: (results[i].fun, i in unpolished))]
     total = replace(
@@ -198,3 +192,30 @@ def fit_from_starts(
         nit=sum(r.nit for r in results),
     )
     return total, results
+
+
+def _coarse_then_polish(
+    objective: Objective, coarse: Objective, starts, seeds, run
+) -> tuple[list[FitResult], set[int]]:
+    """The coarse-first scheme of :func:`fit_from_starts`: (results, positions left unpolished,
+    whose result is the coarse one with its full value)."""
+    rough = [run(coarse, st.x, int(s), st.label) for st, s in zip(starts, seeds, strict=True)]
+    values = [float(objective.value(r.x)) for r in rough]
+    results = [replace(r, fun=v, nfev=r.nfev + 1) for r, v in zip(rough, values, strict=True)]
+    order = sorted(range(len(rough)), key=lambda i: (values[i], i))
+    lowest = values[order[0]]
+    polished: list[int] = []
+    for i in order:
+        if values[i] > lowest + POLISH_MARGIN * abs(lowest):
+            break
+        if any(np.max(np.abs(rough[i].x - rough[j].x)) <= MERGE_TOL for j in polished):
+            continue  # the same minimum as a lower start's, polished already
+        polish = run(objective, rough[i].x, int(seeds[i]), rough[i].start)
+        results[i] = replace(
+            polish,
+            nfev=polish.nfev + rough[i].nfev + 1,
+            njev=polish.njev + rough[i].njev,
+            nit=polish.nit + rough[i].nit,
+        )
+        polished.append(i)
+    return results, set(range(len(rough))) - set(polished)
