@@ -52,8 +52,11 @@ what each choice bought):
   widened to four doubles (:func:`_bilinear_rgb`); the emitter's lookups run after the BSDF's,
   so that their prefetches have that loop's time to land;
 - the vectorized stages convert no float64 to int64 or back (AVX2 has no packed instruction for
-  either; LLVM converted lane by lane): tap indices are exact floats, the Sobol points are made
-  floats from their exponent bits;
+  either; LLVM converted lane by lane): tap indices are exact floats held as k + 1.5 * 2^52,
+  which the scalar stages read back with a bitcast (no conversion there either), the Sobol
+  points are made floats from their exponent bits;
+- the stages are compiled without reference counting, in blocks of 64 samples (the buffer
+  stays in L1);
 - the sums of Y and Y^2 are kept per lane (:func:`_accumulate_stage`), not as one dependent
   chain per channel.
 
