@@ -50,6 +50,11 @@ CASES = {
     "unbounded": ([-1.2, 1.0], [(-np.inf, np.inf)] * 2, {"maxcor": 3}),
     "iteration limit": ([-1.2, 1.0, 0.5], [(-5.0, 5.0)] * 3, {"maxiter": 7}),
     "loose tolerances": ([0.3, -0.4], [(-1.0, 1.0)] * 2, {"ftol": 1e-6, "gtol": 1e-4, "maxls": 5}),
+    "scipy defaults": (
+        [-1.2, 1.0],
+        [(-2.0, 2.0)] * 2,
+        {"ftol": None, "gtol": None, "maxcor": None},
+    ),
 }
 
 
@@ -61,6 +66,7 @@ def test_driver_repeats_scipy_bit_for_bit(case):
     ours = minimize(objective, params, "lbfgsb", options=options)
 
     opts = {"gtol": 1e-10, "ftol": 1e-13, "maxiter": 15000, "maxcor": 10, "maxls": 20, **options}
+    opts = {k: v for k, v in opts.items() if v is not None}  # None: scipy's default
     seen: list[np.ndarray] = []
 
     def fg(x):

@@ -28,6 +28,9 @@ from ..result import STATUS_CONVERGED, STATUS_FAILED
 
 #: scipy's default evaluation limit (``maxfun``), kept so the stopping rule is scipy's.
 MAXFUN = 15000
+#: scipy's defaults of the options (``_minimize_lbfgsb``), for options given as None.
+SCIPY_DEFAULTS = {"maxcor": 10, "ftol": 2.2204460492503131e-09, "gtol": 1e-5, "maxiter": 15000,
+                  "maxls": 20}  # fmt: skip
 
 # setulb's task codes (scipy/optimize/__lbfgsb.c)
 _FG, _NEW_X, _CONVERGENCE, _STOP = 3, 1, 4, 5
@@ -52,10 +55,13 @@ def lbfgsb_runner(run: Run, opts: dict[str, Any], fallback: Any) -> Outcome:
     Objectives without a gradient go to ``fallback`` (scipy's own driver, which differences)."""
     if not run.has_gradient:
         return fallback(run, opts)
-    m, maxls, maxiter = int(opts["maxcor"]), int(opts["maxls"]), int(opts["maxiter"])
+    # None means scipy's default, as for the other scipy methods
+    given = {k: v for k, v in opts.items() if v is not None}
+    o = {**SCIPY_DEFAULTS, **given}
+    m, maxls, maxiter = int(o["maxcor"]), int(o["maxls"]), int(o["maxiter"])
     if not maxls > 0:
         raise ValueError("maxls must be positive.")  # scipy's check, same wording
-    factr, pgtol = float(opts["ftol"]) / np.finfo(float).eps, float(opts["gtol"])
+    factr, pgtol = float(o["ftol"]) / np.finfo(float).eps, float(o["gtol"])
     nbd, low, up = _bound_codes(run.bounds)
     x = np.array(run.z0, dtype=np.float64).ravel()
     n = x.size
