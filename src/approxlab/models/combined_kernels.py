@@ -160,29 +160,88 @@ def _chain(g_axes, g_lam, g_amp, dmu, dlam, damp, out):  # pragma: no cover - co
         out[j] = (s_axes + s_lam) + s_amp
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _add_block_sums(e, dirs_h, start, stop, m, k):  # pragma: no cover - compiled
+    """m[k] += sum over the block of e_n (1, l_x, -, l_z), e = the block's weighted exps."""
+    s0, s1, s3 = 0.0, 0.0, 0.0
+    for i in range(start, stop):
+        g = e[i - start]
+        s0 += g
+        s1 += g * dirs_h[0, i]
+        s3 += g * dirs_h[2, i]
+    m[k, 0] += s0
+    m[k, 1] += s1
+    m[k, 3] += s3
+
+
 @njit(cache=True, error_model="numpy")
 def _moment_sums(dirs_h, c, mu, lam, m):  # pragma: no cover - compiled
     """m[k] = sum_n exp(lambda_k (mu_k . l_n - 1)) c_n (1, l_x, -, l_z) (m[k, 2] left 0); the
     exponentials flushed to 0 below 2.6e-307 (``vector_math.exp_ftz``: the exponents of sharp
-    lobes are mostly far below the normal range, where an exact exp makes slow subnormals)."""
+    lobes are mostly far below the normal range, where an exact exp makes slow subnormals).
+
+    Lobes in groups of four: one pass over the directions computes the four lobes' exps (four
+    independent vector chains, and the direction rows read once instead of four times), then
+    each lobe's block sums; the lobes left over (K mod 4) one by one. Every m[k] adds the same
+    terms in the same order either way (block sums in block order)."""
     n_total = dirs_h.shape[1]
-    buf = np.empty(BLOCK)
+    k_count = lam.shape[0]
+    buf = np.empty((4, BLOCK))
     m[:] = 0.0
-    for k in range(lam.shape[0]):
-        wx, wz, w1 = lam[k] * mu[k, 0], lam[k] * mu[k, 2], -lam[k]
+    wx, wz = np.empty(k_count), np.empty(k_count)
+    for k in range(k_count):
+        wx[k], wz[k] = lam[k] * mu[k, 0], lam[k] * mu[k, 2]
+    quads = k_count - k_count % 4
+    for q in range(0, quads, 4):
+        x0, x1, x2, x3 = wx[q], wx[q + 1], wx[q + 2], wx[q + 3]
+        z0, z1, z2, z3 = wz[q], wz[q + 1], wz[q + 2], wz[q + 3]
+        o0, o1, o2, o3 = -lam[q], -lam[q + 1], -lam[q + 2], -lam[q + 3]
         for start in range(0, n_total, BLOCK):
             stop = min(start + BLOCK, n_total)
             for i in range(start, stop):  # branch-free: vectorized, exp included
-                buf[i - start] = exp_ftz(wx * dirs_h[0, i] + wz * dirs_h[2, i] + w1) * c[i]
-            s0, s1, s3 = 0.0, 0.0, 0.0
+                lx, lz, ci, j = dirs_h[0, i], dirs_h[2, i], c[i], i - start
+                buf[0, j] = exp_ftz(x0 * lx + z0 * lz + o0) * ci
+                buf[1, j] = exp_ftz(x1 * lx + z1 * lz + o1) * ci
+                buf[2, j] = exp_ftz(x2 * lx + z2 * lz + o2) * ci
+                buf[3, j] = exp_ftz(x3 * lx + z3 * lz + o3) * ci
+            # the four lobes' block sums in one pass: twelve independent chains, each in order
+            a0, a1, a2, a3 = 0.0, 0.0, 0.0, 0.0
+            b0, b1, b2, b3 = 0.0, 0.0, 0.0, 0.0
+            d0, d1, d2, d3 = 0.0, 0.0, 0.0, 0.0
             for i in range(start, stop):
-                g = buf[i - start]
-                s0 += g
-                s1 += g * dirs_h[0, i]
-                s3 += g * dirs_h[2, i]
-            m[k, 0] += s0
-            m[k, 1] += s1
-            m[k, 3] += s3
+                lx, lz, j = dirs_h[0, i], dirs_h[2, i], i - start
+                g0, g1, g2, g3 = buf[0, j], buf[1, j], buf[2, j], buf[3, j]
+                a0 += g0
+                b0 += g0 * lx
+                d0 += g0 * lz
+                a1 += g1
+                b1 += g1 * lx
+                d1 += g1 * lz
+                a2 += g2
+                b2 += g2 * lx
+                d2 += g2 * lz
+                a3 += g3
+                b3 += g3 * lx
+                d3 += g3 * lz
+            m[q, 0] += a0
+            m[q, 1] += b0
+            m[q, 3] += d0
+            m[q + 1, 0] += a1
+            m[q + 1, 1] += b1
+            m[q + 1, 3] += d1
+            m[q + 2, 0] += a2
+            m[q + 2, 1] += b2
+            m[q + 2, 3] += d2
+            m[q + 3, 0] += a3
+            m[q + 3, 1] += b3
+            m[q + 3, 3] += d3
+    for k in range(quads, k_count):
+        xk, zk, ok = wx[k], wz[k], -lam[k]
+        for start in range(0, n_total, BLOCK):
+            stop = min(start + BLOCK, n_total)
+            for i in range(start, stop):
+                buf[0, i - start] = exp_ftz(xk * dirs_h[0, i] + zk * dirs_h[2, i] + ok) * c[i]
+            _add_block_sums(buf[0], dirs_h, start, stop, m, k)
 
 
 @njit(cache=True, error_model="numpy")
