@@ -159,7 +159,7 @@ class Run:
         self.objective, self.parameters, self.map = objective, parameters, pmap
         self.constraints = tuple(constraints)
         self.callback, self.seed, self.max_nfev = callback, seed, max_nfev
-        self.rng = np.random.default_rng(seed)
+        self._rng: np.random.Generator | None = None
         self.nfev = self.njev = self.nit = 0
         self.z0 = pmap.internal(parameters.values)
         self.bounds = pmap.bounds
@@ -170,6 +170,14 @@ class Run:
         self.start_grad: np.ndarray | None = None  # the start's gradient in z (start_gradient)
         self._best_key = (math.inf, math.inf)
         self.has_gradient = bool(objective.has_gradient)
+
+    @property
+    def rng(self) -> np.random.Generator:
+        """The method's random generator, from ``seed`` (made on first use: ~20 us, and only the
+        stochastic methods draw)."""
+        if self._rng is None:
+            self._rng = np.random.default_rng(self.seed)
+        return self._rng
 
     # -- bookkeeping -----------------------------------------------------------------------------
     @property

@@ -291,9 +291,10 @@ class Parameters(Sequence[Parameter]):
     @property
     def values(self) -> np.ndarray:
         """The full vector, with ties evaluated."""
-        return ParameterMap(self, transform=False).full_from_values(
-            np.array([p.value for p in self._params])
-        )
+        x = np.array([p.value for p in self._params], dtype=np.float64)
+        if not self.tie_order:  # nothing to evaluate (building the map costs more than this)
+            return x
+        return ParameterMap(self, transform=False).full_from_values(x)
 
     @property
     def bounds(self) -> list[tuple[float, float]]:
