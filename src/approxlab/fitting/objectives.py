@@ -60,8 +60,12 @@ def _stream_seeds(seed: int, count: int) -> list[int]:
 
 def _balance_weights(dirs: np.ndarray, strategies: Sequence[tuple[Sampler, int]], extra=None):
     """w = 1 / sum_j n_j p_j(l); ``extra`` adds n p(l) values of one more strategy."""
-    pdfs = [np.asarray(sampler.pdf(dirs), dtype=np.float64) for sampler, _ in strategies]
-    return _balance_from_pdfs(pdfs, [count for _, count in strategies], extra)
+    return _balance_from_pdfs(_strategy_pdfs(dirs, strategies), [n for _, n in strategies], extra)
+
+
+def _strategy_pdfs(dirs: np.ndarray, strategies: Sequence[tuple[Sampler, int]]) -> np.ndarray:
+    """Each strategy's pdf at ``dirs``, (S, N)."""
+    return np.array([np.asarray(sampler.pdf(dirs), dtype=np.float64) for sampler, _ in strategies])
 
 
 def _balance_from_pdfs(pdfs: Sequence[np.ndarray], counts: Sequence[int], extra=None):
@@ -142,9 +146,7 @@ class PointSet:
         f = np.asarray(reference(dirs), dtype=np.float64)
         if not np.all(np.isfinite(f)):
             raise ApproxlabError("The reference returned non-finite values on the point set.")
-        pdfs = np.array(
-            [np.asarray(sampler.pdf(dirs), dtype=np.float64) for sampler, _ in strategies]
-        )
+        pdfs = _strategy_pdfs(dirs, strategies)
         return cls._assemble(dirs, f, pdfs, reference, tuple(strategies), seed, bool(mirror))
 
     @classmethod

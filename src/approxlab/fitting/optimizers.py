@@ -234,16 +234,14 @@ class Run:
         """Value and exact gradient in z (chain rule through the parameter map)."""
         self._spend()
         if self.map.identity:  # x = z and d x / d z = I (the common case of a lobe fit)
-            x = np.array(z, dtype=np.float64)
-            value, gx = self.objective.value_and_grad(x)
-            self.njev += 1
-            self._record(x, float(value))
-            return float(value), np.array(gx, dtype=np.float64)
-        x, jac = self.map.full_and_jacobian(z)
+            x, jac = np.array(z, dtype=np.float64), None
+        else:
+            x, jac = self.map.full_and_jacobian(z)
         value, gx = self.objective.value_and_grad(x)
         self.njev += 1
         self._record(x, float(value))
-        return float(value), jac.T @ np.asarray(gx, dtype=np.float64)
+        gx = np.array(gx, dtype=np.float64)
+        return float(value), gx if jac is None else jac.T @ gx
 
     def grad(self, z: np.ndarray) -> np.ndarray:
         """Gradient in z: exact when the objective has one, else central differences (each of

@@ -233,15 +233,14 @@ class LobeFitProblem:
         coords: Mapping[str, float],
         seed: int,
         *,
-        samples: int | None = None,
         model=None,
         points: PointSet | None = None,
     ) -> LobeObjective:
-        """The cell's objective on its point set (``samples``: a smaller subset, see
-        :meth:`point_set`; ``points``: that set, already drawn; ``model``: the cell model to
-        use, default bound to this set's albedo)."""
+        """The cell's objective on its point set (``points``: another set, e.g. a
+        :meth:`PointSet.prefix` of it; ``model``: the cell model to use, default bound to the
+        set's albedo)."""
         if points is None:
-            points = self.point_set(coords, seed, samples=samples)
+            points = self.point_set(coords, seed)
         return LobeObjective(
             self.cell_model(points.f1) if model is None else model,
             points,

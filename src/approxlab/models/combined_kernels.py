@@ -161,6 +161,14 @@ def _chain(g_axes, g_lam, g_amp, dmu, dlam, damp, out):  # pragma: no cover - co
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _add_moments(m, k, s0, s1, s3):  # pragma: no cover - compiled
+    """Add one block's sums (1, l_x, -, l_z) to lobe k's moments."""
+    m[k, 0] += s0
+    m[k, 1] += s1
+    m[k, 3] += s3
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _add_block_sums(e, dirs_h, start, stop, m, k):  # pragma: no cover - compiled
     """m[k] += sum over the block of e_n (1, l_x, -, l_z), e = the block's weighted exps."""
     s0, s1, s3 = 0.0, 0.0, 0.0
@@ -169,9 +177,7 @@ def _add_block_sums(e, dirs_h, start, stop, m, k):  # pragma: no cover - compile
         s0 += g
         s1 += g * dirs_h[0, i]
         s3 += g * dirs_h[2, i]
-    m[k, 0] += s0
-    m[k, 1] += s1
-    m[k, 3] += s3
+    _add_moments(m, k, s0, s1, s3)
 
 
 @njit(cache=True, error_model="numpy")
@@ -223,18 +229,10 @@ def _moment_sums(dirs_h, c, mu, lam, m):  # pragma: no cover - compiled
                 a3 += g3
                 b3 += g3 * lx
                 d3 += g3 * lz
-            m[q, 0] += a0
-            m[q, 1] += b0
-            m[q, 3] += d0
-            m[q + 1, 0] += a1
-            m[q + 1, 1] += b1
-            m[q + 1, 3] += d1
-            m[q + 2, 0] += a2
-            m[q + 2, 1] += b2
-            m[q + 2, 3] += d2
-            m[q + 3, 0] += a3
-            m[q + 3, 1] += b3
-            m[q + 3, 3] += d3
+            _add_moments(m, q, a0, b0, d0)
+            _add_moments(m, q + 1, a1, b1, d1)
+            _add_moments(m, q + 2, a2, b2, d2)
+            _add_moments(m, q + 3, a3, b3, d3)
     for k in range(quads, k_count):
         xk, zk, ok = wx[k], wz[k], -lam[k]
         for start in range(0, n_total, BLOCK):

@@ -3,9 +3,11 @@
 The algorithm is scipy's own (``scipy.optimize._lbfgsb.setulb``, the reverse-communication
 routine that ``scipy.optimize.minimize(method='L-BFGS-B')`` drives); this module replaces only the
 Python loop around it. That loop evaluates through ``ScalarFunction`` (array comparisons, copies,
-wrappers, an ``OptimizeResult`` and a callback check per iteration): measured here at ~100 us per
-evaluation on top of the objective, while a lobe fit's objective on 2048 directions takes ~30 us
-and the typical cell fit makes ~100 evaluations. The loop below costs a few us.
+wrappers, an ``OptimizeResult`` and a callback check per iteration): on a 5-parameter problem,
+96 us of overhead per evaluation through ``scipy.optimize.minimize`` against 31 us through
+:func:`~approxlab.fitting.optimizers.minimize` with this loop (set-up included; its ``setulb``
+calls ~16 us of it, under cProfile), where a lobe fit's objective on 2048 directions takes
+~20 us and a cell fit makes ~120 evaluations (docs/fitting-engine.md).
 
 The iterates are scipy's to the last bit (same inputs to ``setulb``, same order; pinned by
 tests/test_lbfgsb_driver.py against ``scipy.optimize.minimize``), so results, nfev and messages
@@ -42,10 +44,10 @@ def _bound_codes(bounds: list[tuple[float, float]]) -> tuple[np.ndarray, np.ndar
     n = len(bounds)
     nbd, low, up = np.zeros(n, np.int32), np.zeros(n), np.zeros(n)
     for i, (lo, hi) in enumerate(bounds):
-        has_lo, has_hi = lo is not None and np.isfinite(lo), hi is not None and np.isfinite(hi)
+        has_lo, has_hi = bool(np.isfinite(lo)), bool(np.isfinite(hi))
         low[i], up[i] = (lo if has_lo else 0.0), (hi if has_hi else 0.0)
         nbd[i] = {(False, False): 0, (True, False): 1, (True, True): 2, (False, True): 3}[
-            (bool(has_lo), bool(has_hi))
+            (has_lo, has_hi)
         ]
     return nbd, low, up
 
@@ -63,11 +65,9 @@ def lbfgsb_runner(run: Run, opts: dict[str, Any], fallback: Any) -> Outcome:
         raise ValueError("maxls must be positive.")  # scipy's check, same wording
     factr, pgtol = float(o["ftol"]) / np.finfo(float).eps, float(o["gtol"])
     nbd, low, up = _bound_codes(run.bounds)
-    x = np.array(run.z0, dtype=np.float64).ravel()
+    box = np.array(run.bounds, dtype=np.float64).reshape(-1, 2)  # infinite where unbounded
+    x = np.clip(np.array(run.z0, dtype=np.float64).ravel(), box[:, 0], box[:, 1])  # as scipy
     n = x.size
-    bounded_lo, bounded_hi = (nbd == 1) | (nbd == 2), (nbd == 2) | (nbd == 3)
-    x = np.where(bounded_lo, np.maximum(x, low), x)
-    x = np.where(bounded_hi, np.minimum(x, up), x)
     # the start's evaluation, made by minimize (when the start needed no clipping)
     first = None
     if run.start_grad is not None and np.array_equal(x, run.z0):
