@@ -28,7 +28,7 @@ from .optimizers import method_info, method_options
 from .parameters import Parameters
 from .result import CellResult
 from .scaling import ScaledObjective, jacobian_scale, scale_constraint, scale_parameters
-from .starts import StartPlan, fit_from_starts
+from .starts import POLISHES, StartPlan, fit_from_starts
 
 SCALINGS = ("jacobian", "none")
 
@@ -91,7 +91,8 @@ class LobeFitProblem:
     coarse=...)``): the starts cost most of a cell's evaluations and usually end in one basin,
     so the full set runs one local fit per cell instead of one per start. The Jacobian scale is
     computed on the subset too. The objective (norm, relative scale) is the full set's; the
-    reported error too.
+    reported error too. ``polish``: "frame" (default) polishes in the coarse objective's Newton
+    frame, "plain" in the scaled coordinates (``starts.fit_from_starts``, fitting/polish.py).
     """
 
     def __init__(
@@ -113,6 +114,7 @@ class LobeFitProblem:
         scaling: str = "jacobian",
         mirror: bool = True,
         coarse_samples: int = 0,
+        polish: str = "frame",
     ) -> None:
         self.model = model
         self.param_names = tuple(model.param_names)
@@ -150,6 +152,7 @@ class LobeFitProblem:
                 f"The 'coarse_samples' parameter of LobeFitProblem must be 0 (off) or in "
                 f"[16, samples = {self.samples}); got {self.coarse_samples}."
             )
+        self.polish = check_choice("polish", polish, POLISHES, owner="LobeFitProblem")
         if mirror and self.coarse_samples % 2:
             raise ApproxlabError(
                 f"The 'coarse_samples' parameter of LobeFitProblem must be even with mirror=True; "
@@ -179,6 +182,7 @@ class LobeFitProblem:
             "scaling": self.scaling,
             "mirror": self.mirror,
             "coarse_samples": self.coarse_samples,
+            "polish": self.polish,
         }
 
     def _cell(self, coords: Mapping[str, float]) -> tuple[float, float]:
@@ -304,6 +308,7 @@ class LobeFitProblem:
             constraints=tuple(scale_constraint(c, scale) for c in constraints),
             extra_nfev=spent + scanned,
             coarse=coarse,
+            polish=self.polish,
         )
         best = replace(best, x=scaled.x(best.x))
         return CellResult.from_fit(

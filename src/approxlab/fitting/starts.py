@@ -17,13 +17,17 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import ApproxlabError, check_positive_int
+from ..errors import ApproxlabError, check_choice, check_positive_int
 from ..sphere import sobol_points
 from .constraints import EqualityConstraint
 from .objectives import Objective
 from .optimizers import minimize
 from .parameters import ParameterMap, Parameters
+from .polish import frame_polish
 from .result import FitResult
+
+#: How :func:`fit_from_starts` polishes a coarse minimum (see there).
+POLISHES = ("frame", "plain")
 
 
 @dataclass(frozen=True, eq=False)
@@ -142,6 +146,7 @@ def fit_from_starts(
     callback: Callable[[np.ndarray, float], Any] | None = None,
     extra_nfev: int = 0,
     coarse: Objective | None = None,
+    polish: str = "frame",
 ) -> tuple[FitResult, list[FitResult]]:
     """Run ``method`` from every start (``max_nfev`` per start; starts are clipped into the
     bounds) and return the best result, whose nfev/nit/njev are the totals over all starts plus
@@ -158,15 +163,21 @@ def fit_from_starts(
     basin whose full value is more than POLISH_MARGIN above the best one's but would end lower
     after polishing (measured on a 32 x 32 Combined(4) free table against polishing every start:
     no cell worse by more than 3e-5 relative, docs/ibl-fitting.md).
+
+    ``polish``: how a coarse minimum is polished: "frame" (default) in the coarse objective's
+    Newton frame where both objectives have gradients and there are neither constraints nor a
+    callback (fitting/polish.py; Combined(4) free cells: 28.7 -> 15.9 full evaluations), else
+    as "plain" (the method from the coarse minimum in the parameters' own coordinates).
     """
     if not starts:
         raise ApproxlabError("The 'starts' parameter of fit_from_starts must not be empty.")
+    check_choice("polish", polish, POLISHES, owner="fit_from_starts")
     seeds = np.random.SeedSequence(seed).generate_state(len(starts))
 
-    def run(target: Objective, x: np.ndarray, s: int, label: str) -> FitResult:
+    def run_from(target: Objective, start: Parameters, s: int, label: str) -> FitResult:
         return minimize(
             target,
-            parameters.with_values(x, clip=True),
+            start,
             method,
             options=options,
             seed=s,
@@ -176,13 +187,34 @@ def fit_from_starts(
             start=label,
         )
 
+    def run(target: Objective, x: np.ndarray, s: int, label: str) -> FitResult:
+        return run_from(target, parameters.with_values(x, clip=True), s, label)
+
     if coarse is None:
         results = [
             run(objective, st.x, int(s), st.label) for st, s in zip(starts, seeds, strict=True)
         ]
         unpolished: set[int] = set()
     else:
-        results, unpolished = _coarse_then_polish(objective, coarse, starts, seeds, run)
+        framed = (
+            polish == "frame"
+            and not constraints
+            and callback is None  # a callback sees the parameters, not the frame's coordinates
+            and objective.has_gradient
+            and coarse.has_gradient
+        )
+
+        def polisher(x: np.ndarray, at_x: tuple[float, np.ndarray], s: int, label: str):
+            if not framed:
+                return run(objective, x, s, label)
+            return frame_polish(
+                objective, coarse, x, at_x, parameters.with_values(x, clip=True),
+                lambda target, start: run_from(target, start, s, label),
+            )  # fmt: skip
+
+        results, unpolished = _coarse_then_polish(
+            objective, coarse, starts, seeds, run, polisher, with_grad=framed
+        )
     # min keeps the first of equal values; a coarse result, not refined on objective, loses ties
     best = results[min(range(len(results)), key=lambda i: (results[i].fun, i in unpolished))]
     total = replace(
@@ -195,12 +227,19 @@ def fit_from_starts(
 
 
 def _coarse_then_polish(
-    objective: Objective, coarse: Objective, starts, seeds, run
+    objective: Objective, coarse: Objective, starts, seeds, run, polisher, *, with_grad: bool
 ) -> tuple[list[FitResult], set[int]]:
     """The coarse-first scheme of :func:`fit_from_starts`: (results, positions left unpolished,
-    whose result is the coarse one with its full value)."""
+    whose result is the coarse one with its full value). ``polisher(x, (value, grad), seed,
+    label)`` polishes a coarse minimum; ``with_grad``: value the minima with their gradients
+    (the frame polish needs them; else grad is None)."""
     rough = [run(coarse, st.x, int(s), st.label) for st, s in zip(starts, seeds, strict=True)]
-    values = [float(objective.value(r.x)) for r in rough]
+    if with_grad:
+        at = [objective.value_and_grad(r.x) for r in rough]
+        at = [(float(v), np.asarray(g, dtype=np.float64)) for v, g in at]
+    else:
+        at = [(float(objective.value(r.x)), None) for r in rough]
+    values = [v for v, _ in at]
     results = [replace(r, fun=v, nfev=r.nfev + 1) for r, v in zip(rough, values, strict=True)]
     order = sorted(range(len(rough)), key=lambda i: (values[i], i))
     lowest = values[order[0]]
@@ -210,7 +249,7 @@ def _coarse_then_polish(
             break
         if any(np.max(np.abs(rough[i].x - rough[j].x)) <= MERGE_TOL for j in polished):
             continue  # the same minimum as a lower start's, polished already
-        polish = run(objective, rough[i].x, int(seeds[i]), rough[i].start)
+        polish = polisher(rough[i].x, at[i], int(seeds[i]), rough[i].start)
         results[i] = replace(
             polish,
             nfev=polish.nfev + rough[i].nfev + 1,
