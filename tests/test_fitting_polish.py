@@ -225,3 +225,23 @@ def test_lobe_cells_polished_in_the_frame_match_the_plain_polish(amplitude):
     assert sum(f.nfev for f in fits["frame"]) < sum(f.nfev for f in fits["plain"])
     with pytest.raises(ApproxlabError, match="'polish'"):
         problem("fast")
+
+
+@pytest.mark.parametrize("method", ["nelder-mead", "differential-evolution"])
+def test_methods_without_a_gradient_or_with_a_box_polish_plainly(method, monkeypatch):
+    # Nelder-Mead would start its simplex at 0.00025 around u = 0, far below the unit Newton
+    # step; a global method needs the box, which the frame does not have: both polish in z.
+    frames = []
+    original = FrameObjective.__post_init__
+
+    def spy(self):
+        frames.append(self)
+        original(self)
+
+    monkeypatch.setattr(FrameObjective, "__post_init__", spy)
+    full, coarse = _pair(11)
+    starts = [Start("guess", np.zeros(5))]
+    fit_from_starts(full, _params(np.zeros(5)), starts, method, coarse=coarse, max_nfev=300)
+    assert frames == []
+    fit_from_starts(full, _params(np.zeros(5)), starts, "lbfgsb", coarse=coarse, max_nfev=300)
+    assert len(frames) == 1  # the spy sees the frame where there is one

@@ -21,7 +21,7 @@ from ..errors import ApproxlabError, check_choice, check_positive_int
 from ..sphere import sobol_points
 from .constraints import EqualityConstraint
 from .objectives import Objective
-from .optimizers import minimize
+from .optimizers import method_info, minimize
 from .parameters import ParameterMap, Parameters
 from .polish import frame_polish
 from .result import FitResult
@@ -165,9 +165,10 @@ def fit_from_starts(
     no cell worse by more than 3e-5 relative, docs/ibl-fitting.md).
 
     ``polish``: how a coarse minimum is polished: "frame" (default) in the coarse objective's
-    Newton frame where both objectives have gradients and there are neither constraints nor a
-    callback (fitting/polish.py; Combined(4) free cells: 28.7 -> 15.9 full evaluations), else
-    as "plain" (the method from the coarse minimum in the parameters' own coordinates).
+    Newton frame where the method is a local gradient method, both objectives have gradients
+    and there are neither constraints nor a callback (fitting/polish.py; Combined(4) free
+    cells: 28.7 -> 15.9 full evaluations), else as "plain" (the method from the coarse minimum
+    in the parameters' own coordinates).
     """
     if not starts:
         raise ApproxlabError("The 'starts' parameter of fit_from_starts must not be empty.")
@@ -198,6 +199,7 @@ def fit_from_starts(
     else:
         framed = (
             polish == "frame"
+            and _frames(method)
             and not constraints
             and callback is None  # a callback sees the parameters, not the frame's coordinates
             and objective.has_gradient
@@ -224,6 +226,20 @@ def fit_from_starts(
         nit=sum(r.nit for r in results),
     )
     return total, results
+
+
+def _frames(method: str) -> bool:
+    """Whether ``method`` can polish in a Newton frame: a local gradient method on a plain
+    objective that runs without bounds (the frame has none). Derivative-free methods are left
+    out: their first steps do not follow the frame's scale (Nelder-Mead's initial simplex around
+    u = 0 is scipy's 0.00025 per coordinate, far below the unit Newton step)."""
+    spec = method_info(method)
+    return (
+        spec.gradient
+        and not spec.is_global
+        and spec.requires is None
+        and spec.bounds in ("native", "transform")
+    )
 
 
 def _coarse_then_polish(
