@@ -129,6 +129,19 @@ def test_unknown_keys_are_errors_naming_the_key(cfg, message):
         ),
         (with_("reference", g2="smith"), "The 'reference.g2' parameter must be one of"),
         (with_("optimizer", method="newton"), "The 'optimizer.method' parameter must be one of"),
+        (
+            with_("objective", samples=4096, coarse_samples=4096),
+            "The 'objective.coarse_samples' parameter must be 0 (off) or an even integer in "
+            "[16, samples = 4096); got 4096.",
+        ),
+        (
+            with_("objective", coarse_samples=1023),
+            "The 'objective.coarse_samples' parameter must be 0 (off) or an even integer",
+        ),
+        (
+            with_("optimizer", polish="newton"),
+            "The 'optimizer.polish' parameter must be one of 'frame', 'plain'; got 'newton'.",
+        ),
     ],
 )
 def test_bad_values_are_errors_naming_the_key(cfg, message):
@@ -219,6 +232,22 @@ direction = "descending"
     plan = problem.starts
     assert (plan.guess, plan.scan, plan.scan_candidates, plan.continuation) == (True, 2, 8, True)
     assert set(job.problem_config) == {"reference", "model", "objective", "optimizer", "starts"}
+
+
+def test_coarse_first_settings_reach_the_problem_and_stay_out_of_the_hash_when_absent():
+    plain = validate_config(MINIMAL)
+    assert "coarse_samples" not in plain["objective"] and "polish" not in plain["optimizer"]
+    assert build_job(plain).problem.coarse_samples == 0
+    cfg = {
+        **MINIMAL,
+        "objective": {"samples": 4096, "coarse_samples": 512},
+        "optimizer": {"polish": "plain"},
+    }
+    problem = build_job(validate_config(cfg)).problem
+    assert (problem.coarse_samples, problem.polish) == (512, "plain")
+    assert problem.config["coarse_samples"] == 512 and problem.config["polish"] == "plain"
+    default_polish = build_job(validate_config({**cfg, "optimizer": {}})).problem
+    assert default_polish.polish == "frame"
 
 
 def test_equal_energy_combined_config_builds_a_problem_that_binds_each_cells_albedo():

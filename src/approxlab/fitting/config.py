@@ -29,12 +29,16 @@ checked: unknown keys, values of the wrong type or out of range and missing requ
     resample_model = 0                # [0] MIS points re-drawn from the model at each x
     albedo_constraint = false         # [false] the model's integral equals the lobe's albedo
     solve_for = "amplitude"           # [absent] parameter eliminated by that constraint
+    coarse_samples = 2048             # [absent: off] refine every start on this many of the
+                                      # points first, polish the lowest on all (even, < samples)
 
     [optimizer]
     method = "nelder-mead"            # [lbfgsb] a registered method (fitting.optimizers)
     options = { maxiter = 2000 }      # [{}] the method's own options (unknown ones are errors)
     max_nfev = 20000                  # [absent: unlimited] evaluation budget per start
     scaling = "jacobian"              # [jacobian] Gauss-Newton diagonal scaling, or "none"
+    polish = "frame"                  # [frame] with coarse_samples: polish in the coarse
+                                      # Newton frame (gradient methods), or "plain"
 
     [starts]
     guess = true                      # [true] the model's guess
@@ -67,7 +71,7 @@ from ..models.hybrid import HybridLobes
 from .objectives import NORMS
 from .optimizers import method_info, method_names
 from .problem import SCALINGS, LobeFitProblem
-from .starts import StartPlan
+from .starts import POLISHES, StartPlan
 from .sweep import DIRECTIONS
 
 REFERENCES = ("ggx",)
@@ -177,12 +181,14 @@ OBJECTIVE_SCHEMA = {
     "resample_model": Key(0, _int(0, SAMPLES_MAX)),
     "albedo_constraint": Key(False, _bool),
     "solve_for": Key(None, _string),
+    "coarse_samples": Key(None, _int(0, SAMPLES_MAX)),
 }
 OPTIMIZER_SCHEMA = {
     "method": Key("lbfgsb", lambda name, value: check_choice(name, value, method_names())),
     "options": Key({}, _table),
     "max_nfev": Key(None, _int(1)),
     "scaling": Key("jacobian", _choice(SCALINGS)),
+    "polish": Key(None, _choice(POLISHES)),
 }
 
 
@@ -296,6 +302,17 @@ def _check_starts(data: Any, axes: list[str]) -> dict[str, Any]:
     return out
 
 
+def _check_objective(data: Any) -> dict[str, Any]:
+    out = _check_section("objective", data, OBJECTIVE_SCHEMA)
+    coarse = out.get("coarse_samples", 0)
+    if coarse and not (16 <= coarse < out["samples"] and coarse % 2 == 0):
+        raise ApproxlabError(
+            f"The 'objective.coarse_samples' parameter must be 0 (off) or an even integer in "
+            f"[16, samples = {out['samples']}); got {coarse}."
+        )
+    return out
+
+
 def validate_config(raw: Mapping[str, Any]) -> dict[str, Any]:
     """The validated config with defaults filled in (see the module docstring for the schema)."""
     raw = _table("config", raw)
@@ -314,7 +331,7 @@ def validate_config(raw: Mapping[str, Any]) -> dict[str, Any]:
         "domain": domain,
         "reference": _check_section("reference", raw.get("reference", {}), REFERENCE_SCHEMA),
         "model": _check_model(raw["model"]),
-        "objective": _check_section("objective", raw.get("objective", {}), OBJECTIVE_SCHEMA),
+        "objective": _check_objective(raw.get("objective", {})),
         "optimizer": _check_optimizer(raw.get("optimizer", {})),
         "starts": _check_starts(raw.get("starts", {}), list(domain)),
     }
@@ -400,6 +417,8 @@ def build_job(config: Mapping[str, Any]) -> FitJob:
         albedo_constraint=objective["albedo_constraint"],
         solve_for=objective.get("solve_for"),
         scaling=optimizer["scaling"],
+        coarse_samples=objective.get("coarse_samples", 0),
+        polish=optimizer.get("polish", "frame"),
     )
     return FitJob(
         problem=problem,
