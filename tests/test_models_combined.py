@@ -258,3 +258,27 @@ def test_compiled_lobe_jacobian_matches_central_differences(lobes, amplitude, ar
                 np.testing.assert_allclose(
                     got[..., j], fd, rtol=1e-6, atol=1e-7 * np.abs(fd).max() + 1e-12
                 )
+
+
+def test_sharp_lobes_cross_term_is_smooth_in_the_parameters():
+    """At the alpha floor the lobes' sharpness reaches ~1e8: the exponents lambda (mu . l - 1) as
+    a dot product carried a rounding error of ~lambda eps (1e-8) that moved with the parameters,
+    so the cross term jumped by ~1e-7 relative between parameter values 1e-9 apart (and
+    L-BFGS-B's line searches crawled). From the half squared distance it is smooth: its second
+    differences over such steps are at the rounding floor of the sum."""
+    model = CombinedMultiLobe(4, amplitude="free")
+    rng = np.random.default_rng(3)
+    axis = np.array([-np.sin(0.3), 0.0, np.cos(0.3)])
+    dirs = axis + 2e-4 * rng.normal(size=(4000, 3))  # a near-mirror lobe's directions
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    prepared = model.prepare_weighted(dirs, rng.random(4000))
+    x = np.array([0.3, 2e-5, 6e7, 1.0, 2.0])  # base, spread, sharpness, peak, width
+    for index, step in ((2, 6e7 * 1e-9), (0, 1e-12), (1, 1e-12)):
+        values = []
+        for k in range(-4, 5):
+            xk = x.copy()
+            xk[index] += k * step
+            values.append(model.weighted_sum(xk, prepared))
+        values = np.array(values)
+        second = np.abs(values[2:] - 2.0 * values[1:-1] + values[:-2])
+        assert np.max(second) <= 1e-13 * np.max(np.abs(values)), (index, second / values[1:-1])

@@ -8,11 +8,13 @@ Jacobian (:func:`lobes_kernel`) and everything an L2 objective needs from them
 parameters) are compiled code, called once per evaluation.
 
 Summation order (no fast-math flags: every result is IEEE-deterministic): the cross term sums each
-lobe's exp(lambda_k (mu_k . l_n - 1)) c_n (1, l_n) over n in blocks of ``BLOCK`` directions (the
-product with c_n in the exp loop, the moments l_x, l_z in the sum loop), the block sums added in
-block order (a two-level sum, not a matrix product's order: the results
-differ from the numpy path by a few ulp of the sums' magnitudes). Every axis has y = 0, so the
-sums skip l_y and the y moment (their terms are exactly 0 in the chain rule).
+lobe's exp(-lambda_k q_kn) c_n (1, l_x, l_z) over n, q_kn = 1 - mu_k . l_n (as |mu_k - l_n|^2 / 2
+for sharp lobes, see :func:`_moment_sums`), in blocks of ``BLOCK`` directions
+(the product with c_n in the exp loop, the moments in the sum loop), the block sums added in
+block order (a two-level sum, not a matrix product's order: the results differ from the numpy
+path by a few ulp of the sums' magnitudes, and by the exponents' rounding, ~lambda eps, there).
+Every axis has y = 0, so the sums skip l_y and the y moment (their terms are exactly 0 in the
+chain rule).
 """
 
 from __future__ import annotations
@@ -29,6 +31,9 @@ from .sg import FOUR_PI, _gram
 #: Directions per block of the cross term: the block's exponentials stay in L1 between the
 #: vectorized exp loop and the moment sums.
 BLOCK = 256
+#: Lobes sharper than this take their exponents from the half squared distance (see
+#: :func:`_moment_sums`): the dot product's rounding, ~lambda eps, is ~1e-12 here.
+SHARP = 1e4
 
 # layout: indices of the parameters in the vector (-1 where the variant has none) and the flags
 SPREAD, SHARPNESS, PEAK, WIDTH, ARTIFACT_FREE, FREE = range(6)
@@ -169,6 +174,23 @@ def _add_moments(m, k, s0, s1, s3):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _half_distance(lx, ly2, lz, mx, mz):  # pragma: no cover - compiled
+    """q = |mu - l|^2 / 2 = 1 - mu . l for unit mu = (mx, 0, mz) and l, without the cancellation
+    of 1 - mu . l (see :func:`_moment_sums`); ``ly2`` = l_y^2."""
+    dx, dz = lx - mx, lz - mz
+    return 0.5 * ((dx * dx + ly2) + dz * dz)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _exponent(sharp, lx, ly2, lz, mx, mz, o):  # pragma: no cover - compiled
+    """-lambda (1 - mu . l) with o = -lambda: from the half squared distance for sharp lobes,
+    else as the dot product (cheaper, and its rounding, ~lambda eps, is harmless there)."""
+    if sharp:
+        return o * _half_distance(lx, ly2, lz, mx, mz)
+    return ((o * mx) * -lx + (o * mz) * -lz) + o  # = lambda mu_x l_x + lambda mu_z l_z - lambda
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _add_block_sums(e, dirs_h, start, stop, m, k):  # pragma: no cover - compiled
     """m[k] += sum over the block of e_n (1, l_x, -, l_z), e = the block's weighted exps."""
     s0, s1, s3 = 0.0, 0.0, 0.0
@@ -182,9 +204,25 @@ def _add_block_sums(e, dirs_h, start, stop, m, k):  # pragma: no cover - compile
 
 @njit(cache=True, error_model="numpy")
 def _moment_sums(dirs_h, c, mu, lam, m):  # pragma: no cover - compiled
-    """m[k] = sum_n exp(lambda_k (mu_k . l_n - 1)) c_n (1, l_x, -, l_z) (m[k, 2] left 0); the
-    exponentials flushed to 0 below 2.6e-307 (``vector_math.exp_ftz``: the exponents of sharp
-    lobes are mostly far below the normal range, where an exact exp makes slow subnormals).
+    """m[k] = sum_n exp(-lambda_k q_kn) c_n (1, l_x, -, l_z) (m[k, 2] left 0), q_kn = 1 - mu_k .
+    l_n, computed as |mu_k - l_n|^2 / 2 for lobes sharper than SHARP (a group of four: when any
+    of them is), else as the dot product (:func:`_exponent`); the exponentials flushed to 0
+    below 2.6e-307 (``vector_math.exp_ftz``: the exponents of sharp lobes are mostly far below
+    the normal range, where an exact exp makes slow subnormals).
+
+    Why the half squared distance: for a sharp lobe (lambda up to ~1e8 at the alpha floor),
+    lambda mu . l - lambda subtracts numbers of size lambda to leave exponents of size ~1, so each
+    exponent carried a rounding error of ~lambda eps (1e-8 at lambda = 6e7) that changes with the
+    parameters: the objective was rough at 1e-9 relative steps of them (values jumping by 3e-7
+    relative), and L-BFGS-B's line searches crawled there (a near-mirror cell took ~170
+    evaluations, ~90 now). The differences mu - l are small and exact to their last bits, so the
+    exponent is smooth in the parameters to rounding. It costs ~8 % more in this loop than the
+    dot product, which stays for the lobes it serves exactly enough (the loop-invariant choice
+    is unswitched by LLVM: no cost for it). (The identity holds for unit vectors; the
+    directions' own rounding, |l|^2 = 1 + O(eps), shifts q by a constant per direction, which no
+    parameter moves.) The gradient's d/d lambda, a (mu . M - M_0), keeps the cancellation (a
+    noise of ~lambda eps relative): a q moment to remove it cost ~1.6x the kernel for no fewer
+    evaluations.
 
     Lobes in groups of four: one pass over the directions computes the four lobes' exps (four
     independent vector chains, and the direction rows read once instead of four times), then
@@ -194,22 +232,21 @@ def _moment_sums(dirs_h, c, mu, lam, m):  # pragma: no cover - compiled
     k_count = lam.shape[0]
     buf = np.empty((4, BLOCK))
     m[:] = 0.0
-    wx, wz = np.empty(k_count), np.empty(k_count)
-    for k in range(k_count):
-        wx[k], wz[k] = lam[k] * mu[k, 0], lam[k] * mu[k, 2]
     quads = k_count - k_count % 4
     for q in range(0, quads, 4):
-        x0, x1, x2, x3 = wx[q], wx[q + 1], wx[q + 2], wx[q + 3]
-        z0, z1, z2, z3 = wz[q], wz[q + 1], wz[q + 2], wz[q + 3]
+        x0, x1, x2, x3 = mu[q, 0], mu[q + 1, 0], mu[q + 2, 0], mu[q + 3, 0]
+        z0, z1, z2, z3 = mu[q, 2], mu[q + 1, 2], mu[q + 2, 2], mu[q + 3, 2]
         o0, o1, o2, o3 = -lam[q], -lam[q + 1], -lam[q + 2], -lam[q + 3]
+        sharp = max(lam[q], lam[q + 1], lam[q + 2], lam[q + 3]) > SHARP
         for start in range(0, n_total, BLOCK):
             stop = min(start + BLOCK, n_total)
             for i in range(start, stop):  # branch-free: vectorized, exp included
                 lx, lz, ci, j = dirs_h[0, i], dirs_h[2, i], c[i], i - start
-                buf[0, j] = exp_ftz(x0 * lx + z0 * lz + o0) * ci
-                buf[1, j] = exp_ftz(x1 * lx + z1 * lz + o1) * ci
-                buf[2, j] = exp_ftz(x2 * lx + z2 * lz + o2) * ci
-                buf[3, j] = exp_ftz(x3 * lx + z3 * lz + o3) * ci
+                ly2 = dirs_h[1, i] * dirs_h[1, i]
+                buf[0, j] = exp_ftz(_exponent(sharp, lx, ly2, lz, x0, z0, o0)) * ci
+                buf[1, j] = exp_ftz(_exponent(sharp, lx, ly2, lz, x1, z1, o1)) * ci
+                buf[2, j] = exp_ftz(_exponent(sharp, lx, ly2, lz, x2, z2, o2)) * ci
+                buf[3, j] = exp_ftz(_exponent(sharp, lx, ly2, lz, x3, z3, o3)) * ci
             # the four lobes' block sums in one pass: twelve independent chains, each in order
             a0, a1, a2, a3 = 0.0, 0.0, 0.0, 0.0
             b0, b1, b2, b3 = 0.0, 0.0, 0.0, 0.0
@@ -234,11 +271,12 @@ def _moment_sums(dirs_h, c, mu, lam, m):  # pragma: no cover - compiled
             _add_moments(m, q + 2, a2, b2, d2)
             _add_moments(m, q + 3, a3, b3, d3)
     for k in range(quads, k_count):
-        xk, zk, ok = wx[k], wz[k], -lam[k]
+        xk, zk, ok, sharp = mu[k, 0], mu[k, 2], -lam[k], lam[k] > SHARP
         for start in range(0, n_total, BLOCK):
             stop = min(start + BLOCK, n_total)
             for i in range(start, stop):
-                buf[0, i - start] = exp_ftz(xk * dirs_h[0, i] + zk * dirs_h[2, i] + ok) * c[i]
+                lx, lz, ly2 = dirs_h[0, i], dirs_h[2, i], dirs_h[1, i] * dirs_h[1, i]
+                buf[0, i - start] = exp_ftz(_exponent(sharp, lx, ly2, lz, xk, zk, ok)) * c[i]
             _add_block_sums(buf[0], dirs_h, start, stop, m, k)
 
 
