@@ -65,13 +65,15 @@ class FrameObjective(Objective):
     matrix: np.ndarray
     lower: np.ndarray
     upper: np.ndarray
-    at_origin: tuple[float, np.ndarray]
+    at_origin: tuple[float, np.ndarray] | None
     evaluations: int = 0
     best: tuple[float, np.ndarray, np.ndarray] = field(init=False)
 
     has_gradient = True
 
     def __post_init__(self) -> None:
+        if self.at_origin is None:
+            raise ValueError("FrameObjective needs the value and gradient at its origin.")
         value, grad = self.at_origin
         self.best = (float(value), self.origin, np.asarray(grad, dtype=np.float64))
 
@@ -83,7 +85,7 @@ class FrameObjective(Objective):
 
     def value_and_grad(self, u: np.ndarray) -> tuple[float, np.ndarray]:
         z = self.z(u)
-        if not np.any(u) and self.at_origin is not None:
+        if self.at_origin is not None and not np.any(u):
             value, grad = self.at_origin
             self.at_origin = None  # once: later visits of u = 0 are evaluated
         else:
