@@ -118,8 +118,8 @@ def test_guided_search_finds_the_same_bin(cells):
         got = [_guided_search(cdf, guide, n, x) for x in u]
         assert np.array_equal(got, expected)
         assert all(_search(cdf, 0, n, x) == k for x, k in zip(u[:50], expected[:50], strict=True))
-    # 2 H row cells and W / 2 column cells (envsampling), rounded up to powers of two.
-    assert sampler.row_guide.shape == (17,) and sampler.col_guide.shape == (8, 9)
+    # 16 H row cells and W column cells (envsampling), rounded up to powers of two.
+    assert sampler.row_guide.shape == (129,) and sampler.col_guide.shape == (8, 17)
     assert sampler.row_guide.dtype == np.int32
     with pytest.raises(ApproxlabError, match="power of two"):
         guide_table(sampler.row_cdf, 3)

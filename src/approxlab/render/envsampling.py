@@ -83,15 +83,17 @@ class EnvSampler:
         self.texel_records = np.empty((h, w, 4), np.float32)
         self.texel_records[..., :3] = env.pixels
         self.texel_records[..., 3] = self.texel_pdf
-        #: Guide tables of the two inversions (2 H and W / 2 cells rounded up to powers of
-        #: two): (G + 1,) int32 and (H, G + 1), see :func:`guide_table`. Fine enough that most
-        #: searches end in the guide's range of one or two bins (the kernel's search was half
-        #: branch mispredictions with W / 8), small enough to stay in cache beside the CDFs:
-        #: the column guide is int16 where W allows (0.5 MB for a 1024 x 512 map).
-        self.row_guide = guide_table(self.row_cdf, _pow2_at_least(2 * h))
-        self.col_guide = np.stack(
-            [guide_table(c, _pow2_at_least(max(1, w // 2))) for c in self.col_cdf]
-        ).astype(np.int16 if w <= np.iinfo(np.int16).max else np.int32)
+        #: Guide tables of the two inversions (16 H and W cells rounded up to powers of
+        #: two): (G + 1,) int32 and (H, G + 1), see :func:`guide_table`. Fine enough that
+        #: nearly every search ends in the guide's range of one or two bins, which the kernel
+        #: decides without a branch (for the benchmark's sun map 99.6% of the row searches and
+        #: 98.8% of the column searches; 95% and 76% with 2 H and W / 2 cells), small enough
+        #: to stay in cache beside the CDFs: 32 KB for the rows of a 1024 x 512 map, and the
+        #: column guide int16 where W allows (1 MB).
+        self.row_guide = guide_table(self.row_cdf, _pow2_at_least(16 * h))
+        self.col_guide = np.stack([guide_table(c, _pow2_at_least(w)) for c in self.col_cdf]).astype(
+            np.int16 if w <= np.iinfo(np.int16).max else np.int32
+        )
 
     def sample(self, u: Any) -> np.ndarray:
         """World directions (..., 3) for u in [0, 1)^2 of shape (..., 2)."""

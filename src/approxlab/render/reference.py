@@ -43,10 +43,12 @@ what each choice bought):
   are branch-free (selects, no early exits, helpers return values instead of storing), so LLVM
   vectorizes them; they and the lookups use FMA contraction (fastmath ``contract`` only: no
   reassociation, no NaN/Inf assumptions), which moves results by ~1e-15;
-- the inversion narrows its binary searches with guide tables (:func:`envsampling.guide_table`:
-  the same bins, in expected O(1) steps) and runs in three passes over the block, each
-  prefetching what the next one reads (column guide, CDF range), so that the misses
-  of a block overlap instead of one sample's chain of dependent loads stalling at a time;
+- the inversion narrows its searches with guide tables (:func:`envsampling.guide_table`:
+  the same bins, in expected O(1) steps), fine enough that nearly every range is one or two
+  bins, decided by one comparison and selects (no branch); it runs in three passes over the
+  block, each prefetching what the next one reads (column guide, CDF range), so that the
+  misses of a block overlap instead of one sample's chain of dependent loads stalling at a
+  time, and leaves its divisions to the vectorized emitter stage;
 - the lookups read one 16-byte record (RGB and the float32 pdf,
   :attr:`EnvSampler.texel_records`) per bilinear tap, prefetched a stage ahead, as one load
   widened to four doubles (:func:`_bilinear_rgb`); the emitter's lookups run after the BSDF's,
@@ -208,13 +210,16 @@ _U = 0  # rows 0-3: the sample points, dimension d in row d
 _TAPS = 5
 _B_RATIO, _B_PDF, _B_VH, _B_TAP, _B_TEX = 4, 5, 6, 7, 7 + _TAPS
 _E_WRATIO, _E_VH, _E_TAP = 13, 14, 15
-# The emitter search's results: cos theta and u of the sample, the texel's exact p_e; and
-# between its passes the row, the column guide cell, then the CDF range (_E_COL, _E_HI).
-_E_CT, _E_U, _E_PE, _E_ROW, _E_COL, _E_HI = range(15 + _TAPS, 21 + _TAPS)
-_Y = 26  # rows 26-28: the sample's estimate Y, per RGB channel
-# Rows 29-34: per lane, the pixel's running sums of Y and Y^2 per channel (_accumulate_stage).
-_S1, _S2 = 29, 32
-_ROWS = 35
+# The emitter search's results, from which _emitter_stage takes the divisions of the
+# inversion vectorized: the row's CDF values and cos theta at its edges (_E_RLO .. _E_C1), the
+# texel's exact p_e, and the column's CDF values and index (_E_KLO, _E_KHI, _E_J). Between
+# the search's passes the last three rows hold the row, the column guide cell, then the
+# column CDF's range (held integers).
+_E_RLO, _E_RHI, _E_C0, _E_C1, _E_PE, _E_J, _E_KLO, _E_KHI = range(15 + _TAPS, 23 + _TAPS)
+_Y = 28  # rows 28-30: the sample's estimate Y, per RGB channel
+# Rows 31-36: per lane, the pixel's running sums of Y and Y^2 per channel (_accumulate_stage).
+_S1, _S2 = 31, 34
+_ROWS = 37
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
@@ -389,19 +394,42 @@ def _search(cdf, lo, hi, x):  # pragma: no cover - compiled
 
 
 @njit(cache=True, inline="always")
-def _guided_at(cdf, base, guide, gbase, cells, n, x):  # pragma: no cover - compiled
-    """The bin k in [0, n) of x in [0, 1) for the CDF cdf[base : base + n + 1], narrowed by its
-    guide table guide[gbase : gbase + cells + 1] (envsampling.guide_table): the same bin as a
-    full binary search, in expected O(1) steps. cells is a power of two, so g is exact."""
+def _bin_in(cdf, lo, hi, x):  # pragma: no cover - compiled
+    """(k, cdf[k], cdf[k + 1]) for k = _search(cdf, lo, hi, x), given that cdf[hi] > x (a
+    guide table's range, or hi the CDF's last entry: x < 1): a range of one or two bins, the
+    guides' common case, is decided by one comparison and selects, without a branch (the
+    search's branches were half mispredicted); longer ranges are searched."""
+    if hi - lo > 2:  # rare with the guides' sizes (envsampling), so well predicted
+        k = _search(cdf, lo, hi, x)
+        return k, cdf[k], cdf[k + 1]
+    a, b, c = cdf[lo], cdf[lo + 1], cdf[min(lo + 2, hi)]  # cdf[lo + 1] > x if hi = lo + 1
+    right = b <= x
+    return (lo + 1 if right else lo), (b if right else a), (c if right else b)
+
+
+@njit(cache=True, inline="always")
+def _guided_range(base, guide, gbase, cells, n, x):  # pragma: no cover - compiled
+    """The range [lo, hi) of cdf[base : base + n + 1] that holds the bin of x in [0, 1),
+    from its guide table guide[gbase : gbase + cells + 1] (envsampling.guide_table); cells is
+    a power of two, so g is exact. cdf[hi] > x, as _bin_in needs."""
     g = gbase + int(x * cells)
-    lo = base + guide[g]
-    return _search(cdf, lo, min(base + guide[g + 1] + 1, base + n), x) - base
+    return base + guide[g], min(base + guide[g + 1] + 1, base + n)
+
+
+@njit(cache=True, inline="always")
+def _guided_at(cdf, base, guide, gbase, cells, n, x):  # pragma: no cover - compiled
+    """(k, cdf[base + k], cdf[base + k + 1]) for the bin k in [0, n) of x in [0, 1) of the
+    CDF cdf[base : base + n + 1], narrowed by its guide table guide[gbase : gbase + cells + 1]:
+    the same bin as a full binary search, in expected O(1) steps."""
+    lo, hi = _guided_range(base, guide, gbase, cells, n, x)
+    k, clo, chi = _bin_in(cdf, lo, hi, x)
+    return k - base, clo, chi
 
 
 @njit(cache=True, inline="always")
 def _guided_search(cdf, guide, n, x):  # pragma: no cover - compiled
     """_search(cdf, 0, n, x) for x in [0, 1), narrowed by a guide table."""
-    return _guided_at(cdf, 0, guide, 0, guide.shape[0] - 1, n, x)
+    return _guided_at(cdf, 0, guide, 0, guide.shape[0] - 1, n, x)[0]
 
 
 @njit(cache=True, inline="always")
@@ -413,50 +441,53 @@ def _remainder(u, lo, hi):  # pragma: no cover - compiled
 @njit(cache=True, error_model="numpy", _nrt=False)
 def _emitter_search(buf, n, row_cdf, col_cdf, row_guide, col_guide, cos_edges, row_density,
                     w):  # fmt: skip  # pragma: no cover - compiled
-    """The inversion of envsampling.EnvSampler.sample from rows _U + 2, _U + 3: the texel's
-    exact pdf (_E_PE), cos theta (_E_CT) and u (_E_U) of the sample.
+    """The searches of envsampling.EnvSampler.sample's inversion from rows _U + 2, _U + 3:
+    the texel's exact pdf (_E_PE), and what _emitter_stage needs for cos theta and u: the CDF
+    values around u in the row and column CDFs, cos theta at the row's edges, the column.
     ``col_cdf`` and ``col_guide`` are flat (row i's conditional at i (W + 1), its guide at
     i (G + 1)), so no array views are made per sample. The pdf is the texel's column CDF step
     times its row's ``row_density`` (EnvSampler.texel_pdf is defined so): no load beyond the
-    CDF entries that the remainder reads anyway."""
+    CDF entries that the remainder reads anyway. The remainders' divisions are left to the
+    vectorized stage (scalar, three per sample took ~10 cycles here)."""
     h = row_cdf.shape[0] - 1
     rcells = row_guide.shape[0] - 1
     ccells = col_guide.shape[0] // h - 1
     # Three passes over the block, each issuing a cache hint for what the next one reads (the
     # row's column guide, the column CDF's range), so that the misses of a block overlap
-    # instead of stalling one sample's chain of dependent loads at a time.
+    # instead of stalling one sample's chain of dependent loads at a time. Between them rows
+    # _E_J, _E_KLO, _E_KHI hold the row, then the column guide cell and the CDF range.
     for t in range(min(n, _BATCH)):
         u2 = buf[(_U + 2) * _BATCH + t]
-        i = _guided_at(row_cdf, 0, row_guide, 0, rcells, h, u2)
-        t0 = _remainder(u2, row_cdf[i], row_cdf[i + 1])
-        buf[_E_CT * _BATCH + t] = cos_edges[i] + t0 * (cos_edges[i + 1] - cos_edges[i])
-        buf[_E_ROW * _BATCH + t] = _hold(i)
+        i, rlo, rhi = _guided_at(row_cdf, 0, row_guide, 0, rcells, h, u2)
+        buf[_E_RLO * _BATCH + t] = rlo
+        buf[_E_RHI * _BATCH + t] = rhi
+        buf[_E_C0 * _BATCH + t] = cos_edges[i]
+        buf[_E_C1 * _BATCH + t] = cos_edges[i + 1]
+        buf[_E_J * _BATCH + t] = _hold(i)
         g = i * (ccells + 1) + int(buf[(_U + 3) * _BATCH + t] * ccells)
-        buf[_E_COL * _BATCH + t] = _hold(g)
+        buf[_E_KLO * _BATCH + t] = _hold(g)
         _prefetch(col_guide, g)
     for t in range(min(n, _BATCH)):
-        base = _held_int(buf[_E_ROW * _BATCH + t]) * (w + 1)
-        g = _held_int(buf[_E_COL * _BATCH + t])
+        base = _held_int(buf[_E_J * _BATCH + t]) * (w + 1)
+        g = _held_int(buf[_E_KLO * _BATCH + t])
         lo, hi = base + col_guide[g], min(base + col_guide[g + 1] + 1, base + w)
-        buf[_E_COL * _BATCH + t] = _hold(lo)
-        buf[_E_HI * _BATCH + t] = _hold(hi)
+        buf[_E_KLO * _BATCH + t] = _hold(lo)
+        buf[_E_KHI * _BATCH + t] = _hold(hi)
         _prefetch(col_cdf, lo)
         _prefetch(col_cdf, hi)
     for t in range(min(n, _BATCH)):
-        u3 = buf[(_U + 3) * _BATCH + t]
-        i = _held_int(buf[_E_ROW * _BATCH + t])
-        lo, hi = _held_int(buf[_E_COL * _BATCH + t]), _held_int(buf[_E_HI * _BATCH + t])
-        k = _search(col_cdf, lo, hi, u3)
-        lo, hi = col_cdf[k], col_cdf[k + 1]
-        t1 = _remainder(u3, lo, hi)
-        j = k - i * (w + 1)
-        buf[_E_U * _BATCH + t] = (j + t1) / w
-        buf[_E_PE * _BATCH + t] = (hi - lo) * row_density[i]
+        i = _held_int(buf[_E_J * _BATCH + t])
+        lo, hi = _held_int(buf[_E_KLO * _BATCH + t]), _held_int(buf[_E_KHI * _BATCH + t])
+        k, clo, chi = _bin_in(col_cdf, lo, hi, buf[(_U + 3) * _BATCH + t])
+        buf[_E_J * _BATCH + t] = float(k - i * (w + 1))
+        buf[_E_KLO * _BATCH + t] = clo
+        buf[_E_KHI * _BATCH + t] = chi
+        buf[_E_PE * _BATCH + t] = (chi - clo) * row_density[i]
 
 
 @njit(cache=True, error_model="numpy", _nrt=False, fastmath={"contract"})
 def _emitter_stage(buf, n, R, vx, vy, vz, a2, qv, separable, h, w, heuristic):  # pragma: no cover
-    """Emitter directions from rows _E_CT, _E_U (uniform in solid angle inside the texel): rows
+    """Emitter directions from the search's rows (uniform in solid angle inside the texel): rows
     _E_WRATIO (MIS weight times f / p_e, 0 where invalid), _E_VH and the taps.
 
     The weight is taken here, vectorized, rather than in the shade stage: its p_e, the
@@ -467,8 +498,13 @@ def _emitter_stage(buf, n, R, vx, vy, vz, a2, qv, separable, h, w, heuristic):  
     r10, r11, r12 = R[1, 0], R[1, 1], R[1, 2]
     r20, r21, r22 = R[2, 0], R[2, 1], R[2, 2]
     for t in range(min(n, _BATCH)):
-        ct = buf[_E_CT * _BATCH + t]
-        eu = buf[_E_U * _BATCH + t]
+        t0 = _remainder(buf[(_U + 2) * _BATCH + t], buf[_E_RLO * _BATCH + t],
+                        buf[_E_RHI * _BATCH + t])  # fmt: skip
+        c0 = buf[_E_C0 * _BATCH + t]
+        ct = c0 + t0 * (buf[_E_C1 * _BATCH + t] - c0)
+        t1 = _remainder(buf[(_U + 3) * _BATCH + t], buf[_E_KLO * _BATCH + t],
+                        buf[_E_KHI * _BATCH + t])  # fmt: skip
+        eu = (buf[_E_J * _BATCH + t] + t1) / w
         st = np.sqrt(max(0.0, 1.0 - ct * ct))
         tap = _tap_values(eu, atan2(st, ct) * (1.0 / np.pi), h, w)  # v = acos(ct) / pi
         for q in range(_TAPS):
