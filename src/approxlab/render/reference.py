@@ -683,11 +683,17 @@ def _shade_stage(buf, n, rec, heuristic, use_f0, f0r, f0g, f0b):  # pragma: no c
 
     The emitter lookups run in a second loop over the block, so that the records of its taps,
     requested just before this stage, have the BSDF lookups' time to arrive."""
+    # The BSDF technique's weights in a loop of their own, which LLVM vectorizes (the division
+    # was scalar in the lookups' loop): p_e gathered into row _B_TEX, the weight times f / p_b
+    # into row _B_RATIO.
     for t in range(min(n, _BATCH)):
-        pe = np.float64(rec[4 * _held_int(buf[_B_TEX * _BATCH + t]) + 3])
+        buf[_B_TEX * _BATCH + t] = rec[4 * _held_int(buf[_B_TEX * _BATCH + t]) + 3]
+    for t in range(min(n, _BATCH)):
         ratio = buf[_B_RATIO * _BATCH + t]
-        hw = _heuristic(buf[_B_PDF * _BATCH + t], pe, heuristic)
-        weight = hw * ratio if ratio > 0.0 else 0.0
+        hw = _heuristic(buf[_B_PDF * _BATCH + t], buf[_B_TEX * _BATCH + t], heuristic)
+        buf[_B_RATIO * _BATCH + t] = hw * ratio if ratio > 0.0 else 0.0
+    for t in range(min(n, _BATCH)):
+        weight = buf[_B_RATIO * _BATCH + t]
         r, g, b = _lookup(buf, t, rec, _B_TAP, weight, buf[_B_VH * _BATCH + t], use_f0, f0r,
                           f0g, f0b)  # fmt: skip
         buf[_Y * _BATCH + t] = r
