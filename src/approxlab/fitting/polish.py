@@ -185,7 +185,7 @@ def frame_polish(
     try:
         result = run(target, Parameters.from_values(names, np.zeros(len(names)), unbounded))
     except LeftBox:
-        value, best_z, _ = target.best
+        _, best_z, _ = target.best
         return _plain(run, objective, parameters, best_z, spent + target.evaluations)
     value, best_z, best_grad = target.best
     fixed = vary & ~free

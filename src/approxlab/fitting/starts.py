@@ -158,8 +158,9 @@ def fit_from_starts(
     ``objective``, with any other distinct minimum (farther than MERGE_TOL from every lower one)
     whose full value is within POLISH_MARGIN of it. The lowest full value wins. The full
     objective then runs one local fit per cell instead of one per start: a fit from the
-    neighbour's solution takes ~31 full evaluations (Combined(4), 32768 directions), a polish
-    from a coarse minimum ~20-24. What is given up: a start whose coarse minimum lies in another
+    neighbour's solution takes ~31 full evaluations (Combined(4), 32768 directions), a plain
+    polish from a coarse minimum ~20-26, one in its Newton frame 4 in the median. What is given
+    up: a start whose coarse minimum lies in another
     basin whose full value is more than POLISH_MARGIN above the best one's but would end lower
     after polishing (measured on a 32 x 32 Combined(4) free table against polishing every start:
     no cell worse by more than 3e-5 relative, docs/ibl-fitting.md).
