@@ -43,6 +43,10 @@ what each choice bought):
   are branch-free (selects, no early exits, helpers return values instead of storing), so LLVM
   vectorizes them; they and the lookups use FMA contraction (fastmath ``contract`` only: no
   reassociation, no NaN/Inf assumptions), which moves results by ~1e-15;
+- the direction stages are split into several loops each, short enough that the core
+  overlaps their iterations (one loop's chain of square roots, divisions and polynomials per
+  sample outgrew the reorder window), and they take the lookups' bilinear weights times the
+  MIS-weighted f / p, so that the lookups, which cannot vectorize, only load and sum;
 - the inversion narrows its searches with guide tables (:func:`envsampling.guide_table`:
   the same bins, in expected O(1) steps), fine enough that nearly every range is one or two
   bins, decided by one comparison and selects (no branch); it runs in three passes over the
@@ -206,7 +210,9 @@ _U = 0  # rows 0-3: the sample points, dimension d in row d
 # The BSDF technique: f / p_b (0 where invalid), p_b, v.h, the lookup's bilinear taps (_TAPS
 # rows: flat record index of the first tap, row and column steps to the others, fractions x
 # and y, see _tap_values) and the flat index of the texel whose p_e weighs the sample. The
-# emitter technique: its MIS weight times f / p_e (0 where invalid), v.h and the taps.
+# emitter technique: its MIS weight times f / p_e (0 where invalid), v.h and the taps. Before
+# the lookups, each technique's four bilinear weights times its MIS-weighted f / p replace
+# rows that are read by then (_B_W, _E_W: _bilinear_weights).
 _TAPS = 5
 _B_RATIO, _B_PDF, _B_VH, _B_TAP, _B_TEX = 4, 5, 6, 7, 7 + _TAPS
 _E_WRATIO, _E_VH, _E_TAP = 13, 14, 15
@@ -220,6 +226,11 @@ _Y = 28  # rows 28-30: the sample's estimate Y, per RGB channel
 # Rows 31-36: per lane, the pixel's running sums of Y and Y^2 per channel (_accumulate_stage).
 _S1, _S2 = 31, 34
 _ROWS = 37
+#: Rows 13-18, which the BSDF stage's sub-loops use to pass values on (the emitter's stages
+#: write them afterwards).
+_SCRATCH = _E_WRATIO
+_B_W = (_B_RATIO, _B_PDF, _B_TAP + 3, _B_TAP + 4)
+_E_W = (_E_WRATIO, _E_RLO, _E_TAP + 3, _E_TAP + 4)
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
@@ -336,7 +347,13 @@ def _bsdf_stage(buf, n, R, vx, vy, vz, alpha, a2, qv, separable, h, w):  # pragm
     rows _B_*: f / p_b (0 where invalid), p_b, equirect (u, v) of the world direction, v.h.
 
     The view's stretched frame is per pixel. h is the sampled (unit) normal, which is
-    normalize(v + l) wherever v.h > 0, the only case that is valid."""
+    normalize(v + l) wherever v.h > 0, the only case that is valid.
+
+    Four loops, passing values on in rows _SCRATCH ..: one sample's chain of dependent square
+    roots, divisions and polynomials is ~250 cycles long and its vector iteration ~400
+    instructions, more than the core's reorder window holds, so in one loop the iterations
+    hardly overlapped; shorter loops let the core run several iterations at once (the stage
+    took 0.6-0.7 times its cycles, bit for bit the same results)."""
     sx, sy, sz = alpha * vx, alpha * vy, vz
     norm = np.sqrt(sx * sx + sy * sy + sz * sz)
     sx, sy, sz = sx / norm, sy / norm, sz / norm
@@ -356,13 +373,24 @@ def _bsdf_stage(buf, n, R, vx, vy, vz, alpha, a2, qv, separable, h, w):  # pragm
         sin_phi, cos_phi = sincos_2pi(buf[(_U + 1) * _BATCH + t])
         t1 = r * cos_phi
         t2 = (1.0 - s) * np.sqrt(max(0.0, 1.0 - t1 * t1)) + s * (r * sin_phi)
+        buf[_SCRATCH * _BATCH + t] = t1
+        buf[(_SCRATCH + 1) * _BATCH + t] = t2
+    for t in range(min(n, _BATCH)):
+        t1 = buf[_SCRATCH * _BATCH + t]
+        t2 = buf[(_SCRATCH + 1) * _BATCH + t]
         t3 = np.sqrt(max(0.0, 1.0 - t1 * t1 - t2 * t2))
         mx = alpha * (t1 * ax + t2 * bx + t3 * sx)
         my = alpha * (t1 * ay + t2 * by + t3 * sy)
         mz = max(0.0, t2 * bz + t3 * sz)
         hn = np.sqrt(mx * mx + my * my + mz * mz)
         inv = 1.0 / hn if hn > 0.0 else 0.0
-        hx, hy, hz = mx * inv, my * inv, mz * inv
+        buf[_SCRATCH * _BATCH + t] = mx * inv
+        buf[(_SCRATCH + 1) * _BATCH + t] = my * inv
+        buf[(_SCRATCH + 2) * _BATCH + t] = mz * inv
+    for t in range(min(n, _BATCH)):
+        hx = buf[_SCRATCH * _BATCH + t]
+        hy = buf[(_SCRATCH + 1) * _BATCH + t]
+        hz = buf[(_SCRATCH + 2) * _BATCH + t]
         vh = vx * hx + vy * hy + vz * hz
         lx, ly, lz = 2.0 * vh * hx - vx, 2.0 * vh * hy - vy, 2.0 * vh * hz - vz
         pb, ratio = _pdf_ratio(vx, vy, vz, qv, a2, cpb, separable, hx, hy, hz, lx, ly, lz)
@@ -370,10 +398,14 @@ def _bsdf_stage(buf, n, R, vx, vy, vz, alpha, a2, qv, separable, h, w):  # pragm
         buf[_B_RATIO * _BATCH + t] = ratio if ok else 0.0
         buf[_B_PDF * _BATCH + t] = pb
         buf[_B_VH * _BATCH + t] = vh
+        buf[(_SCRATCH + 3) * _BATCH + t] = r00 * lx + r10 * ly + r20 * lz
+        buf[(_SCRATCH + 4) * _BATCH + t] = r01 * lx + r11 * ly + r21 * lz
+        buf[(_SCRATCH + 5) * _BATCH + t] = r02 * lx + r12 * ly + r22 * lz
+    for t in range(min(n, _BATCH)):
         eu, ev = _equirect(
-            r00 * lx + r10 * ly + r20 * lz,
-            r01 * lx + r11 * ly + r21 * lz,
-            r02 * lx + r12 * ly + r22 * lz,
+            buf[(_SCRATCH + 3) * _BATCH + t],
+            buf[(_SCRATCH + 4) * _BATCH + t],
+            buf[(_SCRATCH + 5) * _BATCH + t],
         )
         tap = _tap_values(eu, ev, h, w)
         for q in range(_TAPS):
@@ -492,7 +524,10 @@ def _emitter_stage(buf, n, R, vx, vy, vz, a2, qv, separable, h, w, heuristic):  
 
     The weight is taken here, vectorized, rather than in the shade stage: its p_e, the
     records' float32 copy of the sampled texel's pdf, is the exact p_e rounded to float32
-    (EnvSampler.texel_pdf is the very product of _emitter_search), so no load is needed."""
+    (EnvSampler.texel_pdf is the very product of _emitter_search), so no load is needed; it
+    leaves the four bilinear weights times the MIS-weighted f / p_e in rows _E_W. Four loops,
+    passing values on in rows that the search filled and this stage has read, for the reason
+    of _bsdf_stage's (~0.8 times the stage's cycles)."""
     cpb = a2 / (2.0 * np.pi * (vz + qv))  # p_b = cpb / dd^2 (_pdf_ratio)
     r00, r01, r02 = R[0, 0], R[0, 1], R[0, 2]
     r10, r11, r12 = R[1, 0], R[1, 1], R[1, 2]
@@ -506,14 +541,26 @@ def _emitter_stage(buf, n, R, vx, vy, vz, a2, qv, separable, h, w, heuristic):  
                         buf[_E_KHI * _BATCH + t])  # fmt: skip
         eu = (buf[_E_J * _BATCH + t] + t1) / w
         st = np.sqrt(max(0.0, 1.0 - ct * ct))
+        buf[_E_RLO * _BATCH + t] = eu
+        buf[_E_RHI * _BATCH + t] = ct
+        buf[_E_C0 * _BATCH + t] = st
+    for t in range(min(n, _BATCH)):
+        eu, ct, st = buf[_E_RLO * _BATCH + t], buf[_E_RHI * _BATCH + t], buf[_E_C0 * _BATCH + t]
         tap = _tap_values(eu, atan2(st, ct) * (1.0 / np.pi), h, w)  # v = acos(ct) / pi
         for q in range(_TAPS):
             buf[(_E_TAP + q) * _BATCH + t] = tap[q]
+    for t in range(min(n, _BATCH)):
+        eu, ct, st = buf[_E_RLO * _BATCH + t], buf[_E_RHI * _BATCH + t], buf[_E_C0 * _BATCH + t]
         sin_phi, cos_phi = sincos_2pi(eu - 0.5)
         wx, wy, wz = st * sin_phi, ct, -st * cos_phi
         lx = r00 * wx + r01 * wy + r02 * wz
         ly = r10 * wx + r11 * wy + r12 * wz
         lz = r20 * wx + r21 * wy + r22 * wz
+        buf[_E_C1 * _BATCH + t] = lx
+        buf[_E_KLO * _BATCH + t] = ly
+        buf[_E_KHI * _BATCH + t] = lz
+    for t in range(min(n, _BATCH)):
+        lx, ly, lz = buf[_E_C1 * _BATCH + t], buf[_E_KLO * _BATCH + t], buf[_E_KHI * _BATCH + t]
         mx, my, mz = vx + lx, vy + ly, vz + lz
         hn = np.sqrt(mx * mx + my * my + mz * mz)
         inv = 1.0 / hn if hn > 0.0 else 0.0
@@ -524,7 +571,13 @@ def _emitter_stage(buf, n, R, vx, vy, vz, a2, qv, separable, h, w, heuristic):  
         f = ratio * pb
         ok = (lz > 0.0) & (pe > 0.0) & (f > 0.0)
         num, den = _heuristic_terms(np.float64(np.float32(pe)), pb, heuristic)
-        buf[_E_WRATIO * _BATCH + t] = (f * num) / (pe * den) if ok else 0.0
+        weight = (f * num) / (pe * den) if ok else 0.0
+        fx, fy = buf[(_E_TAP + 3) * _BATCH + t], buf[(_E_TAP + 4) * _BATCH + t]
+        w00, w01, w10, w11 = _bilinear_weights(fx, fy, weight)
+        buf[_E_W[0] * _BATCH + t] = w00
+        buf[_E_W[1] * _BATCH + t] = w01
+        buf[_E_W[2] * _BATCH + t] = w10
+        buf[_E_W[3] * _BATCH + t] = w11
         buf[_E_VH * _BATCH + t] = vx * hx + vy * hy + vz * hz
 
 
@@ -649,24 +702,34 @@ def _bilinear_rgb(typingctx, rec, a, b, c, d, w00, w01, w10, w11):  # pragma: no
 
 
 @njit(cache=True, inline="always")
-def _lookup(buf, t, rec, row, weight, vdoth, use_f0, f0r, f0g, f0b):  # pragma: no cover
-    """weight L (x Schlick's F(v.h) per channel), L being EnvMap.lookup from the flat texel
-    records' RGB at the taps of rows row .. (_tap_values)."""
+def _lookup(buf, t, rec, row, wrows, vdoth, use_f0, f0r, f0g, f0b):  # pragma: no cover
+    """The weighted EnvMap.lookup (x Schlick's F(v.h) per channel) from the flat texel
+    records' RGB at the taps of rows row .. (_tap_values), with the bilinear weights (times
+    the technique's weight) in rows ``wrows`` (_bilinear_weights)."""
     k = 4 * _held_int(buf[row * _BATCH + t])
     di, dj = 4 * _held_int(buf[(row + 1) * _BATCH + t]), 4 * _held_int(buf[(row + 2) * _BATCH + t])
-    fx, fy = buf[(row + 3) * _BATCH + t], buf[(row + 4) * _BATCH + t]
-    w00, w01 = (1.0 - fx) * (1.0 - fy), fx * (1.0 - fy)
-    w10, w11 = (1.0 - fx) * fy, fx * fy
-    r, g, b = _bilinear_rgb(rec, k, k + dj, k + di, k + di + dj, w00, w01, w10, w11)
+    r, g, b = _bilinear_rgb(
+        rec, k, k + dj, k + di, k + di + dj, buf[wrows[0] * _BATCH + t],
+        buf[wrows[1] * _BATCH + t], buf[wrows[2] * _BATCH + t], buf[wrows[3] * _BATCH + t],
+    )  # fmt: skip
     if use_f0:
         m = 1.0 - min(max(vdoth, 0.0), 1.0)
         m5 = m * m * m * m * m
         return (
-            r * weight * (f0r + (1.0 - f0r) * m5),
-            g * weight * (f0g + (1.0 - f0g) * m5),
-            b * weight * (f0b + (1.0 - f0b) * m5),
+            r * (f0r + (1.0 - f0r) * m5),
+            g * (f0g + (1.0 - f0g) * m5),
+            b * (f0b + (1.0 - f0b) * m5),
         )
-    return r * weight, g * weight, b * weight
+    return r, g, b
+
+
+@njit(cache=True, inline="always")
+def _bilinear_weights(fx, fy, weight):  # pragma: no cover - compiled
+    """EnvMap.lookup's bilinear weights of the taps (0, 0), (0, 1), (1, 0), (1, 1) (row,
+    column) at fractions (fx, fy), times ``weight``: taken in the vectorized loops, so that
+    the lookups (scalar: a gather each) only load and sum."""
+    gx, gy = (1.0 - fx) * weight, fx * weight
+    return gx * (1.0 - fy), gy * (1.0 - fy), gx * fy, gy * fy
 
 
 @njit(cache=True, error_model="numpy", _nrt=False, fastmath={"contract"})
@@ -691,20 +754,24 @@ def _shade_stage(buf, n, rec, heuristic, use_f0, f0r, f0g, f0b):  # pragma: no c
     for t in range(min(n, _BATCH)):
         ratio = buf[_B_RATIO * _BATCH + t]
         hw = _heuristic(buf[_B_PDF * _BATCH + t], buf[_B_TEX * _BATCH + t], heuristic)
-        buf[_B_RATIO * _BATCH + t] = hw * ratio if ratio > 0.0 else 0.0
+        weight = hw * ratio if ratio > 0.0 else 0.0
+        fx, fy = buf[(_B_TAP + 3) * _BATCH + t], buf[(_B_TAP + 4) * _BATCH + t]
+        w00, w01, w10, w11 = _bilinear_weights(fx, fy, weight)
+        buf[_B_W[0] * _BATCH + t] = w00
+        buf[_B_W[1] * _BATCH + t] = w01
+        buf[_B_W[2] * _BATCH + t] = w10
+        buf[_B_W[3] * _BATCH + t] = w11
     for t in range(min(n, _BATCH)):
-        weight = buf[_B_RATIO * _BATCH + t]
-        r, g, b = _lookup(buf, t, rec, _B_TAP, weight, buf[_B_VH * _BATCH + t], use_f0, f0r,
-                          f0g, f0b)  # fmt: skip
+        r, g, b = _lookup(buf, t, rec, _B_TAP, _B_W, buf[_B_VH * _BATCH + t], use_f0, f0r, f0g,
+                          f0b)  # fmt: skip
         buf[_Y * _BATCH + t] = r
         buf[(_Y + 1) * _BATCH + t] = g
         buf[(_Y + 2) * _BATCH + t] = b
     if heuristic == 0:
         return
     for t in range(min(n, _BATCH)):
-        weight = buf[_E_WRATIO * _BATCH + t]
-        r, g, b = _lookup(buf, t, rec, _E_TAP, weight, buf[_E_VH * _BATCH + t], use_f0, f0r,
-                          f0g, f0b)  # fmt: skip
+        r, g, b = _lookup(buf, t, rec, _E_TAP, _E_W, buf[_E_VH * _BATCH + t], use_f0, f0r, f0g,
+                          f0b)  # fmt: skip
         buf[_Y * _BATCH + t] += r
         buf[(_Y + 1) * _BATCH + t] += g
         buf[(_Y + 2) * _BATCH + t] += b
