@@ -413,12 +413,28 @@ def _bsdf_stage(buf, n, R, vx, vy, vz, alpha, a2, qv, separable, h, w):  # pragm
         buf[_B_TEX * _BATCH + t] = _texel_index(eu, ev, h, w)
 
 
+@intrinsic
+def _at(typingctx, arr, flat):  # pragma: no cover - compiled
+    """Element ``flat`` (>= 0) of a C-contiguous array: arr.ravel()[flat] without numba's
+    negative-index wraparound, which a signed index that LLVM cannot prove non-negative (one
+    loaded from a guide table, say) costs three instructions per load; the searches and
+    gathers take ~10 such loads per sample. No bounds check, as everywhere in the kernels."""
+    if not isinstance(arr, types.Array) or not isinstance(flat, types.Integer):
+        return None
+
+    def codegen(context, builder, signature, args):
+        data = context.make_array(signature.args[0])(context, builder, args[0]).data
+        return builder.load(builder.gep(data, [args[1]]))
+
+    return arr.dtype(arr, flat), codegen
+
+
 @njit(cache=True, inline="always")
 def _search(cdf, lo, hi, x):  # pragma: no cover - compiled
     """Largest k in [lo, hi) with cdf[k] <= x (cdf sorted): searchsorted(side='right') - 1."""
     while hi - lo > 1:
         mid = (lo + hi) >> 1
-        if cdf[mid] <= x:
+        if _at(cdf, mid) <= x:
             lo = mid
         else:
             hi = mid
@@ -433,8 +449,8 @@ def _bin_in(cdf, lo, hi, x):  # pragma: no cover - compiled
     search's branches were half mispredicted); longer ranges are searched."""
     if hi - lo > 2:  # rare with the guides' sizes (envsampling), so well predicted
         k = _search(cdf, lo, hi, x)
-        return k, cdf[k], cdf[k + 1]
-    a, b, c = cdf[lo], cdf[lo + 1], cdf[min(lo + 2, hi)]  # cdf[lo + 1] > x if hi = lo + 1
+        return k, _at(cdf, k), _at(cdf, k + 1)
+    a, b, c = _at(cdf, lo), _at(cdf, lo + 1), _at(cdf, min(lo + 2, hi))  # b > x if hi = lo + 1
     right = b <= x
     return (lo + 1 if right else lo), (b if right else a), (c if right else b)
 
@@ -445,7 +461,7 @@ def _guided_range(base, guide, gbase, cells, n, x):  # pragma: no cover - compil
     from its guide table guide[gbase : gbase + cells + 1] (envsampling.guide_table); cells is
     a power of two, so g is exact. cdf[hi] > x, as _bin_in needs."""
     g = gbase + int(x * cells)
-    return base + guide[g], min(base + guide[g + 1] + 1, base + n)
+    return base + _at(guide, g), min(base + _at(guide, g + 1) + 1, base + n)
 
 
 @njit(cache=True, inline="always")
@@ -493,8 +509,8 @@ def _emitter_search(buf, n, row_cdf, col_cdf, row_guide, col_guide, cos_edges, r
         i, rlo, rhi = _guided_at(row_cdf, 0, row_guide, 0, rcells, h, u2)
         buf[_E_RLO * _BATCH + t] = rlo
         buf[_E_RHI * _BATCH + t] = rhi
-        buf[_E_C0 * _BATCH + t] = cos_edges[i]
-        buf[_E_C1 * _BATCH + t] = cos_edges[i + 1]
+        buf[_E_C0 * _BATCH + t] = _at(cos_edges, i)
+        buf[_E_C1 * _BATCH + t] = _at(cos_edges, i + 1)
         buf[_E_J * _BATCH + t] = _hold(i)
         g = i * (ccells + 1) + int(buf[(_U + 3) * _BATCH + t] * ccells)
         buf[_E_KLO * _BATCH + t] = _hold(g)
@@ -502,7 +518,7 @@ def _emitter_search(buf, n, row_cdf, col_cdf, row_guide, col_guide, cos_edges, r
     for t in range(min(n, _BATCH)):
         base = _held_int(buf[_E_J * _BATCH + t]) * (w + 1)
         g = _held_int(buf[_E_KLO * _BATCH + t])
-        lo, hi = base + col_guide[g], min(base + col_guide[g + 1] + 1, base + w)
+        lo, hi = base + _at(col_guide, g), min(base + _at(col_guide, g + 1) + 1, base + w)
         buf[_E_KLO * _BATCH + t] = _hold(lo)
         buf[_E_KHI * _BATCH + t] = _hold(hi)
         _prefetch(col_cdf, lo)
@@ -514,7 +530,7 @@ def _emitter_search(buf, n, row_cdf, col_cdf, row_guide, col_guide, cos_edges, r
         buf[_E_J * _BATCH + t] = float(k - i * (w + 1))
         buf[_E_KLO * _BATCH + t] = clo
         buf[_E_KHI * _BATCH + t] = chi
-        buf[_E_PE * _BATCH + t] = (chi - clo) * row_density[i]
+        buf[_E_PE * _BATCH + t] = (chi - clo) * _at(row_density, i)
 
 
 @njit(cache=True, error_model="numpy", _nrt=False, fastmath={"contract"})
@@ -750,7 +766,7 @@ def _shade_stage(buf, n, rec, heuristic, use_f0, f0r, f0g, f0b):  # pragma: no c
     # was scalar in the lookups' loop): p_e gathered into row _B_TEX, the weight times f / p_b
     # into row _B_RATIO.
     for t in range(min(n, _BATCH)):
-        buf[_B_TEX * _BATCH + t] = rec[4 * _held_int(buf[_B_TEX * _BATCH + t]) + 3]
+        buf[_B_TEX * _BATCH + t] = _at(rec, 4 * _held_int(buf[_B_TEX * _BATCH + t]) + 3)
     for t in range(min(n, _BATCH)):
         ratio = buf[_B_RATIO * _BATCH + t]
         hw = _heuristic(buf[_B_PDF * _BATCH + t], buf[_B_TEX * _BATCH + t], heuristic)
