@@ -147,43 +147,35 @@ def _hash3(seed, a, b):  # pragma: no cover - compiled
     return _splitmix64(h ^ np.uint64(b))
 
 
-@njit(cache=True, inline="always")
-def _reverse32(x):  # pragma: no cover - compiled
-    """Bit reversal of a 32-bit value held in an int64 (signed ints: fast float conversion)."""
-    x = ((x >> 1) & 0x55555555) | ((x & 0x55555555) << 1)
-    x = ((x >> 2) & 0x33333333) | ((x & 0x33333333) << 2)
-    x = ((x >> 4) & 0x0F0F0F0F) | ((x & 0x0F0F0F0F) << 4)
-    x = ((x >> 8) & 0x00FF00FF) | ((x & 0x00FF00FF) << 8)
-    return ((x >> 16) | (x << 16)) & 0xFFFFFFFF
-
-
-@njit(cache=True, inline="always")
-def _owen_reversed(x_reversed, seed):  # pragma: no cover - compiled
+@intrinsic
+def _owen_reversed(typingctx, x_reversed, seed):  # pragma: no cover - compiled
     """Owen scramble of a 32-bit value given bit-reversed (Burley 2020), as a float in [0, 1).
 
     Burley's nested uniform scramble is reverse, Laine-Karras permutation, reverse: in reversed
     order each bit is flipped by a hash of the same and more significant original bits only
     (additions and multiplications carry upwards), which is exactly an Owen scramble with
     hash-drawn flips. The Sobol table is stored reversed, so one reversal per draw remains.
-    All products are taken mod 2^32 (int64 arithmetic masked to the low 32 bits). Each
-    product is masked before the xor, so that x provably stays below 2^32 and LLVM multiplies
-    with one vpmuludq (32 x 32 -> 64 bits) instead of AVX2's three-multiply emulation of a
-    64-bit product (masking after the xor lets it drop the masks and lose that fact).
-    """
-    m = 0xFFFFFFFF
-    x = (x_reversed + seed) & m
-    x = x ^ ((x * 0x6C50B47C) & m)
-    x = x ^ ((x * 0xB82F1E52) & m)
-    x = x ^ ((x * 0xC7AFE638) & m)
-    x = x ^ ((x * 0x8D22F6E6) & m)
-    return _u32_to_float(_reverse32(x)) * _INV_2_32
 
+    Written as 32-bit IR (the low 32 bits of both int64 arguments): numba widens integer
+    arithmetic to 64 bits, so the products mod 2^32 took masks and 64-bit lanes, and the
+    reversal five shift-and-mask steps; here they are 32-bit multiplies and llvm.bitreverse,
+    which LLVM vectorizes (byte shuffles). float(x) of a 32-bit x is exact."""
+    if not (isinstance(x_reversed, types.Integer) and isinstance(seed, types.Integer)):
+        return None
 
-@njit(cache=True, inline="always")
-def _u32_to_float(x):  # pragma: no cover - compiled
-    """float(x) for 0 <= x < 2^32, exactly: x in the mantissa of 2^52 (bits 0x433...), minus
-    2^52. AVX2 has no packed int64-to-float64 conversion; this is an OR and a subtraction."""
-    return float_from_bits(x | 0x4330000000000000) - 4503599627370496.0
+    def codegen(context, builder, signature, args):
+        i32 = ir.IntType(32)
+        x = builder.add(builder.trunc(args[0], i32), builder.trunc(args[1], i32))
+        for c in (0x6C50B47C, 0xB82F1E52, 0xC7AFE638, 0x8D22F6E6):
+            x = builder.xor(x, builder.mul(x, i32(c)))
+        fnty = ir.FunctionType(i32, [i32])
+        x = builder.call(
+            cgutils.get_or_insert_function(builder.module, fnty, "llvm.bitreverse.i32"), [x]
+        )
+        f = builder.uitofp(x, ir.DoubleType())
+        return builder.fmul(f, ir.Constant(ir.DoubleType(), _INV_2_32))
+
+    return types.float64(x_reversed, seed), codegen
 
 
 @njit(cache=True, inline="always")
@@ -241,8 +233,9 @@ def _uniform_stage(points, k0, n, pixel, seed, seeds, sampler, buf):  # pragma: 
     if sampler == 0:
         for d in range(4):
             sd = seeds[d]
+            start = d * points.shape[1] + k0  # points[d, k0 + t], loaded without wraparound
             for t in range(min(n, _BATCH)):
-                buf[(_U + d) * _BATCH + t] = _owen_reversed(points[d, k0 + t], sd)
+                buf[(_U + d) * _BATCH + t] = _owen_reversed(_at(points, start + t), sd)
     else:
         for d in range(4):
             for t in range(min(n, _BATCH)):
