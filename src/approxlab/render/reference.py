@@ -401,9 +401,12 @@ def _bsdf_stage(buf, n, R, vx, vy, vz, alpha, a2, qv, separable, h, w):  # pragm
             buf[(_SCRATCH + 5) * _BATCH + t],
         )
         tap = _tap_values(eu, ev, h, w)
+        # A sample that adds nothing (ratio 0: below the horizon, say) reads texel 0's record,
+        # one line that stays cached, instead of missing on its own (weight 0 either way).
+        live = buf[_B_RATIO * _BATCH + t] > 0.0
         for q in range(_TAPS):
-            buf[(_B_TAP + q) * _BATCH + t] = tap[q]
-        buf[_B_TEX * _BATCH + t] = _texel_index(eu, ev, h, w)
+            buf[(_B_TAP + q) * _BATCH + t] = tap[q] if live or q >= 3 else _SHIFT
+        buf[_B_TEX * _BATCH + t] = _texel_index(eu, ev, h, w) if live else _SHIFT
 
 
 @intrinsic
@@ -588,6 +591,8 @@ def _emitter_stage(buf, n, R, vx, vy, vz, a2, qv, separable, h, w, heuristic):  
         buf[_E_W[2] * _BATCH + t] = w10
         buf[_E_W[3] * _BATCH + t] = w11
         buf[_E_VH * _BATCH + t] = vx * hx + vy * hy + vz * hz
+        for q in range(3):  # a sample that adds nothing reads texel 0, as in _bsdf_stage
+            buf[(_E_TAP + q) * _BATCH + t] = buf[(_E_TAP + q) * _BATCH + t] if ok else _SHIFT
 
 
 @njit(cache=True, inline="always")
