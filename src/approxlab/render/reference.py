@@ -441,14 +441,16 @@ def _search(cdf, lo, hi, x):  # pragma: no cover - compiled
 def _bin_in(cdf, lo, hi, x):  # pragma: no cover - compiled
     """(k, cdf[k], cdf[k + 1]) for k = _search(cdf, lo, hi, x), given that cdf[hi] > x (a
     guide table's range, or hi the CDF's last entry: x < 1): a range of one or two bins, the
-    guides' common case, is decided by one comparison and selects, without a branch (the
-    search's branches were half mispredicted); longer ranges are searched."""
+    guides' common case, is decided by one comparison, without a branch (the search's
+    branches were half mispredicted); longer ranges are searched."""
     if hi - lo > 2:  # rare with the guides' sizes (envsampling), so well predicted
         k = _search(cdf, lo, hi, x)
-        return k, _at(cdf, k), _at(cdf, k + 1)
-    a, b, c = _at(cdf, lo), _at(cdf, lo + 1), _at(cdf, min(lo + 2, hi))  # b > x if hi = lo + 1
-    right = b <= x
-    return (lo + 1 if right else lo), (b if right else a), (c if right else b)
+    else:
+        # cdf[lo + 1] > x if hi = lo + 1. The bin is chosen by index and then loaded: selects
+        # between loaded values LLVM turned into a branch on the comparison, taken half the
+        # time in two-bin ranges (most sky samples' column searches).
+        k = lo + np.int64(_at(cdf, lo + 1) <= x)
+    return k, _at(cdf, k), _at(cdf, k + 1)
 
 
 @njit(cache=True, inline="always")
