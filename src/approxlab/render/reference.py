@@ -49,18 +49,22 @@ what each choice bought):
   MIS-weighted f / p, so that the lookups, which cannot vectorize, only load and sum;
 - the inversion narrows its searches with guide tables (:func:`envsampling.guide_table`:
   the same bins, in expected O(1) steps), fine enough that nearly every range is one or two
-  bins, decided by one comparison and selects (no branch); it runs in three passes over the
-  block, each prefetching what the next one reads (column guide, CDF range), so that the
-  misses of a block overlap instead of one sample's chain of dependent loads stalling at a
-  time, and leaves its divisions to the vectorized emitter stage;
+  bins, decided by one comparison whose result indexes the bin (no branch); it runs in three
+  passes over the block, each prefetching what the next one reads (column guide, CDF range),
+  so that the misses of a block overlap instead of one sample's chain of dependent loads
+  stalling at a time, and leaves its divisions to the vectorized emitter stage;
 - the lookups read one 16-byte record (RGB and the float32 pdf,
   :attr:`EnvSampler.texel_records`) per bilinear tap, prefetched a stage ahead, as one load
   widened to four doubles (:func:`_bilinear_rgb`); the emitter's lookups run after the BSDF's,
   so that their prefetches have that loop's time to land;
 - the vectorized stages convert no float64 to int64 or back (AVX2 has no packed instruction for
   either; LLVM converted lane by lane): tap indices are exact floats held as k + 1.5 * 2^52,
-  which the scalar stages read back with a bitcast (no conversion there either), the Sobol
-  points are made floats from their exponent bits;
+  which the scalar stages read back with a bitcast (no conversion there either); the Owen
+  scramble is 32-bit IR (:func:`_owen_reversed`), whose integers LLVM makes floats through
+  their exponent bits;
+- loads whose index comes from a table (guides, CDFs, the Sobol table) go through :func:`_at`,
+  without numba's negative-index wraparound (three instructions per load); samples that add
+  nothing point their taps at texel 0, whose record stays cached, instead of missing on memory;
 - the stages are compiled without reference counting, in blocks of 64 samples (the buffer
   stays in L1);
 - the sums of Y and Y^2 are kept per lane (:func:`_accumulate_stage`), not as one dependent
