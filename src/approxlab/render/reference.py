@@ -590,12 +590,9 @@ def _emitter_stage(buf, n, R, vx, vy, vz, a2, qv, separable, h, w, heuristic):  
         ok = (lz > 0.0) & (pe > 0.0) & (f > 0.0)
         num, den = _heuristic_terms(np.float64(np.float32(pe)), pb, heuristic)
         weight = (f * num) / (pe * den) if ok else 0.0
-        fx, fy = buf[(_E_TAP + 3) * _BATCH + t], buf[(_E_TAP + 4) * _BATCH + t]
-        w00, w01, w10, w11 = _bilinear_weights(fx, fy, weight)
-        buf[_E_W[0] * _BATCH + t] = w00
-        buf[_E_W[1] * _BATCH + t] = w01
-        buf[_E_W[2] * _BATCH + t] = w10
-        buf[_E_W[3] * _BATCH + t] = w11
+        ws = _bilinear_weights(buf, t, _E_TAP, weight)
+        for q in range(4):
+            buf[_E_W[q] * _BATCH + t] = ws[q]
         buf[_E_VH * _BATCH + t] = vx * hx + vy * hy + vz * hz
         for q in range(3):  # a sample that adds nothing reads texel 0, as in _bsdf_stage
             buf[(_E_TAP + q) * _BATCH + t] = buf[(_E_TAP + q) * _BATCH + t] if ok else _SHIFT
@@ -744,10 +741,12 @@ def _lookup(buf, t, rec, row, wrows, vdoth, use_f0, f0r, f0g, f0b):  # pragma: n
 
 
 @njit(cache=True, inline="always")
-def _bilinear_weights(fx, fy, weight):  # pragma: no cover - compiled
+def _bilinear_weights(buf, t, row, weight):  # pragma: no cover - compiled
     """EnvMap.lookup's bilinear weights of the taps (0, 0), (0, 1), (1, 0), (1, 1) (row,
-    column) at fractions (fx, fy), times ``weight``: taken in the vectorized loops, so that
-    the lookups (scalar: a gather each) only load and sum."""
+    column) at the fractions (fx, fy) of the taps in rows row .. (_tap_values), times
+    ``weight``: taken in the vectorized loops, so that the lookups (scalar: a gather each) only
+    load and sum."""
+    fx, fy = buf[(row + 3) * _BATCH + t], buf[(row + 4) * _BATCH + t]
     gx, gy = (1.0 - fx) * weight, fx * weight
     return gx * (1.0 - fy), gy * (1.0 - fy), gx * fy, gy * fy
 
@@ -775,12 +774,9 @@ def _shade_stage(buf, n, rec, heuristic, use_f0, f0r, f0g, f0b):  # pragma: no c
         ratio = buf[_B_RATIO * _BATCH + t]
         hw = _heuristic(buf[_B_PDF * _BATCH + t], buf[_B_TEX * _BATCH + t], heuristic)
         weight = hw * ratio if ratio > 0.0 else 0.0
-        fx, fy = buf[(_B_TAP + 3) * _BATCH + t], buf[(_B_TAP + 4) * _BATCH + t]
-        w00, w01, w10, w11 = _bilinear_weights(fx, fy, weight)
-        buf[_B_W[0] * _BATCH + t] = w00
-        buf[_B_W[1] * _BATCH + t] = w01
-        buf[_B_W[2] * _BATCH + t] = w10
-        buf[_B_W[3] * _BATCH + t] = w11
+        ws = _bilinear_weights(buf, t, _B_TAP, weight)
+        for q in range(4):
+            buf[_B_W[q] * _BATCH + t] = ws[q]
     for t in range(min(n, _BATCH)):
         r, g, b = _lookup(buf, t, rec, _B_TAP, _B_W, buf[_B_VH * _BATCH + t], use_f0, f0r, f0g,
                           f0b)  # fmt: skip
