@@ -132,7 +132,7 @@ def test_unknown_keys_are_errors_naming_the_key(cfg, message):
         (
             with_("objective", samples=4096, coarse_samples=4096),
             "The 'objective.coarse_samples' parameter must be 0 (off) or an even integer in "
-            "[16, samples = 4096); got 4096.",
+            "[16, samples = 4096) (the point set is mirrored); got 4096.",
         ),
         (
             with_("objective", coarse_samples=1023),

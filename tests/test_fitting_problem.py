@@ -280,7 +280,15 @@ def test_coarse_cold_start_on_a_subset_reaches_the_full_fit():
 
 
 def test_coarse_samples_errors():
-    with pytest.raises(ApproxlabError, match=r"'coarse_samples' .* must be 0 \(off\) or in"):
+    rule = r"'coarse_samples' parameter of LobeFitProblem must be 0 \(off\) or an even integer in"
+    with pytest.raises(ApproxlabError, match=rule + r" \[16, samples = 1024\).*got 1024"):
         LobeFitProblem(SphericalGaussian(), samples=1024, coarse_samples=1024)
-    with pytest.raises(ApproxlabError, match=r"'coarse_samples' .* must be even"):
+    with pytest.raises(ApproxlabError, match=rule + r".*mirrored\); got 255"):
         LobeFitProblem(SphericalGaussian(), samples=1024, coarse_samples=255)
+    # Without mirror images an odd subset is fine, and the message says "an integer".
+    odd = LobeFitProblem(SphericalGaussian(), samples=1023, mirror=False, coarse_samples=255)
+    assert odd.coarse_samples == 255
+    with pytest.raises(
+        ApproxlabError, match=r"must be 0 \(off\) or an integer in \[16, samples = 1023\); got 8"
+    ):
+        LobeFitProblem(SphericalGaussian(), samples=1023, mirror=False, coarse_samples=8)

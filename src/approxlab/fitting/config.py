@@ -70,7 +70,7 @@ from ..models import (
 from ..models.hybrid import HybridLobes
 from .objectives import NORMS
 from .optimizers import method_info, method_names
-from .problem import SCALINGS, LobeFitProblem
+from .problem import SCALINGS, LobeFitProblem, check_coarse_samples
 from .starts import POLISHES, StartPlan
 from .sweep import DIRECTIONS
 
@@ -304,12 +304,10 @@ def _check_starts(data: Any, axes: list[str]) -> dict[str, Any]:
 
 def _check_objective(data: Any) -> dict[str, Any]:
     out = _check_section("objective", data, OBJECTIVE_SCHEMA)
-    coarse = out.get("coarse_samples", 0)
-    if coarse and not (16 <= coarse < out["samples"] and coarse % 2 == 0):
-        raise ApproxlabError(
-            f"The 'objective.coarse_samples' parameter must be 0 (off) or an even integer in "
-            f"[16, samples = {out['samples']}); got {coarse}."
-        )
+    # Checked here, at load time, so that the error names the key; configs fit mirrored sets.
+    check_coarse_samples(
+        out.get("coarse_samples", 0), out["samples"], True, "'objective.coarse_samples' parameter"
+    )
     return out
 
 

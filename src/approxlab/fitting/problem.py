@@ -62,6 +62,19 @@ class GGXLobe:
         return vndf_pdf(self.view, d, float(self.ggx.alpha))
 
 
+def check_coarse_samples(coarse: int, samples: int, mirror: bool, what: str) -> None:
+    """The rule for a coarse subset's size (``coarse_samples``), one wording wherever it is
+    given: 0 (off), or in [16, samples), and even where the point set is mirrored (the subset
+    is a prefix of directions and their mirror images). ``what`` names it in the error."""
+    even = coarse % 2 == 0 or not mirror
+    if coarse and not (16 <= coarse < samples and even):
+        parity = "an even integer" if mirror else "an integer"
+        raise ApproxlabError(
+            f"The {what} must be 0 (off) or {parity} in [16, samples = {samples})"
+            f"{' (the point set is mirrored)' if mirror else ''}; got {coarse}."
+        )
+
+
 class LobeFitProblem:
     """Fit ``model`` to the GGX lobe of the cell {'roughness': r, 'cos_theta': mu}.
 
@@ -147,17 +160,13 @@ class LobeFitProblem:
         self.coarse_samples = check_positive_int(
             "coarse_samples", coarse_samples, owner="LobeFitProblem", minimum=0
         )
-        if self.coarse_samples and not 16 <= self.coarse_samples < self.samples:
-            raise ApproxlabError(
-                f"The 'coarse_samples' parameter of LobeFitProblem must be 0 (off) or in "
-                f"[16, samples = {self.samples}); got {self.coarse_samples}."
-            )
+        check_coarse_samples(
+            self.coarse_samples,
+            self.samples,
+            mirror,
+            "'coarse_samples' parameter of LobeFitProblem",
+        )
         self.polish = check_choice("polish", polish, POLISHES, owner="LobeFitProblem")
-        if mirror and self.coarse_samples % 2:
-            raise ApproxlabError(
-                f"The 'coarse_samples' parameter of LobeFitProblem must be even with mirror=True; "
-                f"got {self.coarse_samples}."
-            )
 
     @property
     def config(self) -> dict[str, Any]:
