@@ -766,8 +766,8 @@ def _shade_stage(buf, n, rec, heuristic, use_f0, f0r, f0g, f0b):  # pragma: no c
     The emitter lookups run in a second loop over the block, so that the records of its taps,
     requested just before this stage, have the BSDF lookups' time to arrive."""
     # The BSDF technique's weights in a loop of their own, which LLVM vectorizes (the division
-    # was scalar in the lookups' loop): p_e gathered into row _B_TEX, the weight times f / p_b
-    # into row _B_RATIO.
+    # was scalar in the lookups' loop): p_e gathered into row _B_TEX, then the four bilinear
+    # weights times the MIS-weighted f / p_b into rows _B_W.
     for t in range(min(n, _BATCH)):
         buf[_B_TEX * _BATCH + t] = _at(rec, 4 * _held_int(buf[_B_TEX * _BATCH + t]) + 3)
     for t in range(min(n, _BATCH)):
