@@ -68,7 +68,8 @@ def main() -> dict:
         set_num_threads(threads)
     small = sphere_scene(48, roughness)
     slow_spp = 256
-    slow_time = _best(lambda: shade_reference_numpy(small, env, spp=slow_spp), 1)
+    # Best of 3 as for the kernel: one run of the baseline once came out 3x slow on this host.
+    slow_time = _best(lambda: shade_reference_numpy(small, env, spp=slow_spp), 3)
     slow = int(small.mask.sum()) * slow_spp / slow_time
     return {
         "numba_threads": threads,
