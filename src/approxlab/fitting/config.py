@@ -30,7 +30,8 @@ checked: unknown keys, values of the wrong type or out of range and missing requ
     albedo_constraint = false         # [false] the model's integral equals the lobe's albedo
     solve_for = "amplitude"           # [absent] parameter eliminated by that constraint
     coarse_samples = 2048             # [absent: off] refine every start on this many of the
-                                      # points first, polish the lowest on all (even, < samples)
+                                      # points first, polish the lowest on all (0, or even
+                                      # in [16, samples))
 
     [optimizer]
     method = "nelder-mead"            # [lbfgsb] a registered method (fitting.optimizers)

@@ -341,7 +341,8 @@ def _pdf_ratio(vx, vy, vz, qv, a2, cpb, separable, hx, hy, hz, lx, ly, lz):  # p
 @njit(cache=True, error_model="numpy", _nrt=False, fastmath={"contract"})
 def _bsdf_stage(buf, n, R, vx, vy, vz, alpha, a2, qv, separable, h, w):  # pragma: no cover
     """VNDF directions (Heitz 2018, as references.sampling writes it) from rows _U, _U + 1:
-    rows _B_*: f / p_b (0 where invalid), p_b, equirect (u, v) of the world direction, v.h.
+    rows _B_*: f / p_b (0 where invalid), p_b, v.h, the lookup's taps of the world direction
+    (texel 0's for invalid samples) and its texel.
 
     The view's stretched frame is per pixel. h is the sampled (unit) normal, which is
     normalize(v + l) wherever v.h > 0, the only case that is valid.
@@ -538,7 +539,8 @@ def _emitter_search(buf, n, row_cdf, col_cdf, row_guide, col_guide, cos_edges, r
 @njit(cache=True, error_model="numpy", _nrt=False, fastmath={"contract"})
 def _emitter_stage(buf, n, R, vx, vy, vz, a2, qv, separable, h, w, heuristic):  # pragma: no cover
     """Emitter directions from the search's rows (uniform in solid angle inside the texel): rows
-    _E_WRATIO (MIS weight times f / p_e, 0 where invalid), _E_VH and the taps.
+    _E_W (the bilinear weights times the MIS weight times f / p_e, 0 where invalid), _E_VH and
+    the taps (texel 0's for invalid samples).
 
     The weight is taken here, vectorized, rather than in the shade stage: its p_e, the
     records' float32 copy of the sampled texel's pdf, is the exact p_e rounded to float32
