@@ -101,7 +101,7 @@ def test_lp_norms_match_direct_sums():
 @pytest.mark.parametrize(
     ("norm", "closed_form"),
     [("l2", True), ("l2", False), ("relative-l2", True), ("relative-l2", False), ("l1", False),
-     ("l3", False)],
+     ("l3", False), ("relative-chi2", None)],
 )  # fmt: skip
 def test_analytic_gradients_match_finite_differences(norm, closed_form):
     obj = LobeObjective(MODEL, points(2048, 256), norm=norm, closed_form=closed_form)
@@ -111,6 +111,70 @@ def test_analytic_gradients_match_finite_differences(norm, closed_form):
     # Central differences (h = 1e-6 relative) are accurate to ~1e-8 relative for smooth norms;
     # for L1 a kink crossing inside +-h is possible but has probability ~1e-6 per point.
     np.testing.assert_allclose(grad, fd_grad(obj.value, G_PARAMS), rtol=2e-6, atol=1e-9)
+
+
+def test_relative_chi2_is_the_direct_sum_with_its_floor():
+    p = points()
+    g = MODEL.eval(G_PARAMS, p.dirs)
+    for floor in (1e-2, 0.2):
+        obj = LobeObjective(MODEL, p, norm="relative-chi2", chi2_floor=floor)
+        c = floor * p.f.max()
+        by_hand = np.sum(p.weights * (g - p.f) ** 2 / (p.f + c)) / np.sum(
+            p.weights * p.f**2 / (p.f + c)
+        )
+        assert not obj.closed_form and obj.chi2_floor == floor
+        assert obj.value(G_PARAMS) == pytest.approx(by_hand, rel=1e-12)
+        r, jac = obj.residuals_and_jacobian(G_PARAMS)
+        assert float(r @ r) == pytest.approx(by_hand, rel=1e-12)
+        np.testing.assert_allclose(2 * r @ jac, obj.value_and_grad(G_PARAMS)[1], rtol=1e-11)
+        # the reported error stays the relative L2, whatever the norm fitted
+        l2 = LobeObjective(MODEL, p, norm="relative-l2", closed_form=False)
+        assert obj.relative_l2(G_PARAMS) == l2.relative_l2(G_PARAMS)
+    assert LobeObjective(MODEL, p, norm="relative-chi2").chi2_floor == 1e-2  # the default
+    # a large floor tends to the relative L2 (f + c ~ c): the two objectives' values converge
+    big = LobeObjective(MODEL, p, norm="relative-chi2", chi2_floor=1.0).value(G_PARAMS)
+    rel = LobeObjective(MODEL, p, norm="relative-l2", closed_form=False).value(G_PARAMS)
+    small = LobeObjective(MODEL, p, norm="relative-chi2", chi2_floor=1e-4).value(G_PARAMS)
+    assert abs(big - rel) < abs(small - rel)
+
+
+def test_relative_chi2_fits_the_tails_that_l2_leaves():
+    # A peak with a wide tail (two SGs on one axis, the tail 1/20 as high), fitted by one SG:
+    # L2 follows the peak; the chi-square counts the tail's error relative to its own height, so
+    # its lobe is wider (lower sharpness) and the tail's relative error is smaller.
+    from scipy.optimize import minimize
+
+    peak_tail = np.array([2.0, 0.5, 0.3, 40.0, 0.1, 0.5, 0.3, 4.0])
+    ref = lambda d: MODEL.eval(peak_tail, d)  # noqa: E731
+    strategies = [(ModelSampler(MODEL, peak_tail), 7168), (UniformSphere(), 1024)]
+    p = PointSet.importance(ref, strategies, seed=0)
+    one = SGSum(1)
+    tail = p.f < 0.05 * p.f.max()
+    fits = {}
+    for norm in ("relative-l2", "relative-chi2"):
+        obj = LobeObjective(one, p, norm=norm, closed_form=False)
+        fits[norm] = minimize(obj.value_and_grad, peak_tail[:4], jac=True, method="BFGS").x
+    assert fits["relative-chi2"][3] < 0.9 * fits["relative-l2"][3], fits
+    rel_tail = {
+        n: np.sum(p.weights[tail] * np.abs(one.eval(x, p.dirs[tail]) - p.f[tail]))
+        / np.sum(p.weights[tail] * p.f[tail])
+        for n, x in fits.items()
+    }
+    assert rel_tail["relative-chi2"] < 0.95 * rel_tail["relative-l2"], rel_tail
+
+
+def test_relative_chi2_option_errors():
+    with pytest.raises(
+        ApproxlabError, match="'chi2_floor' parameter applies to the 'relative-chi2'"
+    ):
+        LobeObjective(MODEL, points(), norm="l2", chi2_floor=0.1)
+    for bad in (0.0, 1.5, -1.0, "a", True):
+        with pytest.raises(ApproxlabError, match="'chi2_floor' parameter must be"):
+            LobeObjective(MODEL, points(), norm="relative-chi2", chi2_floor=bad)
+    with pytest.raises(ApproxlabError, match="cannot; got closed_form=True"):
+        LobeObjective(MODEL, points(), norm="relative-chi2", closed_form=True)
+    with pytest.raises(ApproxlabError, match="resample_model=8"):
+        LobeObjective(MODEL, points(), norm="relative-chi2", resample_model=8)
 
 
 def test_residual_form_of_the_mc_l2():
@@ -156,8 +220,8 @@ def test_objective_option_errors():
     with pytest.raises(ApproxlabError) as err:
         LobeObjective(MODEL, points(), norm="l4")
     assert str(err.value) == (
-        "The 'norm' parameter of LobeObjective must be one of 'l1', 'l2', 'l3', 'relative-l2'; "
-        "got 'l4'."
+        "The 'norm' parameter of LobeObjective must be one of 'l1', 'l2', 'l3', 'relative-l2', "
+        "'relative-chi2'; got 'l4'."
     )
     with pytest.raises(ApproxlabError, match="needs an L2 norm, a model with integral_squared"):
         LobeObjective(MODEL, points(), norm="l1", closed_form=True)

@@ -295,3 +295,26 @@ def test_coarse_samples_errors():
         ApproxlabError, match=r"must be 0 \(off\) or an integer in \[16, samples = 1023\); got 8"
     ):
         LobeFitProblem(SphericalGaussian(), samples=1023, mirror=False, coarse_samples=8)
+
+
+def test_the_chi2_floor_reaches_the_objective_and_keys_the_config():
+    from approxlab.fitting.config import build_job, validate_config
+    from approxlab.models.hybrid import HybridLobes
+
+    cell = {"roughness": 0.5, "cos_theta": 0.4}
+    model = HybridLobes(1, amplitude="equal-energy")
+    chi2 = LobeFitProblem(model, norm="relative-chi2", chi2_floor=0.05, samples=64)
+    assert chi2.objective(cell, 0).chi2_floor == 0.05 and chi2.config["chi2_floor"] == 0.05
+    default = LobeFitProblem(model, norm="relative-chi2", samples=64)
+    assert default.objective(cell, 0).chi2_floor == 1e-2
+    # other norms have no floor: their config (and every table's hash) is as it was
+    assert "chi2_floor" not in LobeFitProblem(model, norm="relative-l2", samples=64).config
+    with pytest.raises(ApproxlabError, match="applies to the 'relative-chi2' norm only"):
+        LobeFitProblem(model, norm="relative-l2", chi2_floor=0.05, samples=64)
+    config = {
+        "domain": {"roughness": {"size": 2}, "cos_theta": {"size": 2}},
+        "model": {"name": "hybrid", "lobes": 1, "amplitude": "equal-energy"},
+        "objective": {"norm": "relative-chi2", "chi2_floor": 0.2, "samples": 64},
+    }
+    job = build_job(validate_config(config))
+    assert job.problem.norm == "relative-chi2" and job.problem.chi2_floor == 0.2

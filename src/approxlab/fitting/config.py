@@ -23,7 +23,9 @@ checked: unknown keys, values of the wrong type or out of range and missing requ
     amplitude = "free"                # (here CombinedMultiLobe's)
 
     [objective]                       # see fitting.problem.LobeFitProblem
-    norm = "l2"                       # [l2] l1, l2, l3, relative-l2
+    norm = "l2"                       # [l2] l1, l2, l3, relative-l2, relative-chi2
+    chi2_floor = 0.01                 # [0.01] relative-chi2 only: its floor, a fraction of
+                                      # the cell's largest lobe value, in (0, 1]
     samples = 32768                   # [32768] points per cell, integer in [16, 2^24]
     defensive = 0.1                   # [0.1] share of uniform-sphere points (rest: VNDF), [0, 1)
     closed_form = true                # [absent: automatic] closed-form int g^2 for L2 norms
@@ -110,6 +112,7 @@ OBJECTIVE_SCHEMA = {
     "albedo_constraint": Key(False, bool_key),
     "solve_for": Key(None, string_key),
     "coarse_samples": Key(None, int_key(0, SAMPLES_MAX)),
+    "chi2_floor": Key(None, number_key(1e-12, 1.0)),
 }
 OPTIMIZER_SCHEMA = {
     "method": Key("lbfgsb", lambda name, value: check_choice(name, value, method_names())),
@@ -356,6 +359,7 @@ def build_job(config: Mapping[str, Any]) -> FitJob:
         samples=objective["samples"],
         defensive=objective["defensive"],
         norm=objective["norm"],
+        chi2_floor=objective.get("chi2_floor"),
         closed_form=objective.get("closed_form"),
         resample_model=objective["resample_model"],
         method=optimizer["method"],

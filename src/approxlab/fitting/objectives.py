@@ -28,7 +28,30 @@ import numpy as np
 from ..errors import ApproxlabError, check_choice, check_positive_int
 from ..sphere import sobol_points
 
-NORMS = ("l1", "l2", "l3", "relative-l2")
+NORMS = ("l1", "l2", "l3", "relative-l2", "relative-chi2")
+#: The floor of the relative chi-square's denominator, as a fraction of the cell's largest f:
+#: where f is above it, an error counts relative to f (see :class:`LobeObjective`).
+CHI2_FLOOR = 1e-2
+
+
+def check_chi2_floor(norm: str, chi2_floor: float | None) -> float | None:
+    """The relative chi-square's floor (default :data:`CHI2_FLOOR`); refused with another norm,
+    which has none."""
+    if chi2_floor is None:
+        return CHI2_FLOOR if norm == "relative-chi2" else None
+    if norm != "relative-chi2":
+        raise ApproxlabError(
+            f"The 'chi2_floor' parameter applies to the 'relative-chi2' norm only; got it "
+            f"({chi2_floor!r}) with norm={norm!r}."
+        )
+    if isinstance(chi2_floor, bool) or not isinstance(chi2_floor, int | float):
+        raise ApproxlabError(f"The 'chi2_floor' parameter must be a number; got {chi2_floor!r}.")
+    if not 0.0 < float(chi2_floor) <= 1.0:
+        raise ApproxlabError(
+            f"The 'chi2_floor' parameter must be in (0, 1] (a fraction of the cell's largest "
+            f"lobe value); got {chi2_floor!r}."
+        )
+    return float(chi2_floor)
 
 
 class Sampler(Protocol):
@@ -243,8 +266,17 @@ class LobeObjective(Objective):
     """Monte Carlo error integral between ``model`` and the reference of ``points``.
 
     norms (d = g - f, all integrals over the sphere):
-      'l1' int |d|,  'l2' int d^2,  'l3' int |d|^3,  'relative-l2' int d^2 / int f^2.
+      'l1' int |d|,  'l2' int d^2,  'l3' int |d|^3,  'relative-l2' int d^2 / int f^2,
+      'relative-chi2' int d^2 / (f + c) / int f^2 / (f + c), c = chi2_floor max f
+      (``chi2_floor`` default CHI2_FLOOR = 0.01).
     The reported relative L2 error of a fit is sqrt(relative-l2).
+
+    Why the chi-square: an image's error from a small bright source at l is its power times
+    d(l), and a perceptual metric sees that relative to the image there, i.e. to f(l). L2 weighs
+    d^2 alike everywhere, so it spends a model's freedom near the peak and leaves the tails (where
+    f is 1 % of its peak and a sun off the mirror direction still dominates a pixel) to chance;
+    dividing by f + c counts each point's error relative to its own f down to the floor c. It is
+    pure Monte Carlo (no closed form, no model re-sampling).
 
     ``closed_form`` (L2 norms; default: when the model has ``integral_squared``) uses
     int d^2 = int f^2 - 2 int f g + int g^2 with int f^2 estimated once, int f g by the point set
@@ -281,12 +313,21 @@ class LobeObjective(Objective):
         closed_form: bool | None = None,
         resample_model: int = 0,
         linear: bool = False,
+        chi2_floor: float | None = None,
     ) -> None:
         self.model = model
         self.points = points
         self.linear = bool(linear)
         self.norm = check_choice("norm", norm, NORMS, owner="LobeObjective")
-        self.power = {"l1": 1, "l2": 2, "l3": 3, "relative-l2": 2}[norm]
+        self.power = {"l1": 1, "l2": 2, "l3": 3, "relative-l2": 2, "relative-chi2": 2}[norm]
+        if norm == "relative-chi2" and (closed_form or resample_model):
+            raise ApproxlabError(
+                "The 'relative-chi2' norm of LobeObjective weighs each point by its own f, which "
+                "the closed form and model re-sampling cannot; got "
+                f"closed_form={closed_form}, resample_model={resample_model}."
+            )
+        if norm == "relative-chi2":
+            closed_form = False
         has_sq = hasattr(model, "integral_squared")
         if closed_form is None:
             closed_form = self.power == 2 and has_sq and not resample_model
@@ -311,9 +352,16 @@ class LobeObjective(Objective):
             check_positive_int("resample_model", resample_model, owner="LobeObjective")
             self._u = sobol_points(self.resample_model, 2, seed=_stream_seeds(points.seed, 2)[1])
         f2 = points.f2
-        if norm == "relative-l2" and not f2 > 0:
-            raise ApproxlabError("The relative L2 norm needs a reference with int f^2 > 0.")
+        if norm in ("relative-l2", "relative-chi2") and not f2 > 0:
+            raise ApproxlabError(f"The {norm} norm needs a reference with int f^2 > 0.")
         self.scale = 1.0 / f2 if norm == "relative-l2" else 1.0
+        # the weights the fit's sums use: the quadrature's, divided by f + floor for chi-square
+        self._wfit = self._w
+        self.chi2_floor = check_chi2_floor(norm, chi2_floor)
+        if norm == "relative-chi2":
+            floor = self.chi2_floor * float(np.max(self._f))
+            self._wfit = self._w / (self._f + floor)
+            self.scale = 1.0 / float(self._wfit @ (self._f * self._f))
         self.has_gradient = hasattr(model, "eval_grad") and not self.resample_model
         if self.closed_form:
             self.has_gradient = self.has_gradient and hasattr(model, "integral_squared_grad")
@@ -366,6 +414,7 @@ class LobeObjective(Objective):
             total = self._f2 - 2.0 * self._cross(x) + float(self.model.integral_squared(x))
         else:
             dirs, f, w = self._quadrature(x)
+            w = self._wfit if self.resample_model == 0 else w
             g = np.asarray(self.model.eval(x, dirs), dtype=np.float64)
             d = np.abs(g - f)
             total = float(w @ (d if self.power == 1 else d**self.power))
@@ -386,6 +435,7 @@ class LobeObjective(Objective):
             grad = -2.0 * np.asarray(dcross) + self.model.integral_squared_grad(x)
             return self.scale * value, self.scale * np.asarray(grad, dtype=np.float64)
         g, jac = self.model.eval_grad(x, dirs)
+        w = self._wfit
         if self.closed_form:
             value = self._f2 - 2.0 * float(w @ (f * g)) + float(self.model.integral_squared(x))
             grad = -2.0 * (w * f) @ jac + self.model.integral_squared_grad(x)
@@ -402,6 +452,7 @@ class LobeObjective(Objective):
             return super().residuals(x)
         x = np.asarray(x, dtype=np.float64)
         dirs, f, w = self._quadrature(x)
+        w = self._wfit if self.resample_model == 0 else w
         g = np.asarray(self.model.eval(x, dirs), dtype=np.float64)
         return np.sqrt(self.scale * w) * (g - f)
 
@@ -409,7 +460,7 @@ class LobeObjective(Objective):
         if not self.has_residual_jacobian:
             return super().residuals_and_jacobian(x)
         g, jac = self.model.eval_grad(np.asarray(x, dtype=np.float64), self._dirs)
-        s = np.sqrt(self.scale * self._w)
+        s = np.sqrt(self.scale * self._wfit)
         return s * (g - self._f), s[:, None] * jac
 
     def relative_l2(self, x: np.ndarray) -> float:

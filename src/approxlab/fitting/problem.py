@@ -24,7 +24,7 @@ from ..references.protocol import BoundLobe
 from ..references.sampling import UniformSphere, vndf_directions, vndf_pdf
 from ..sphere import view_direction
 from .constraints import integral_constraint
-from .objectives import NORMS, LobeObjective, PointSet, ResidualObjective
+from .objectives import NORMS, LobeObjective, PointSet, ResidualObjective, check_chi2_floor
 from .optimizers import method_info, method_options
 from .parameters import Parameters
 from .result import CellResult
@@ -137,6 +137,7 @@ class LobeFitProblem:
         coarse_samples: int = 0,
         polish: str = "frame",
         reference: Any = None,
+        chi2_floor: float | None = None,
     ) -> None:
         self.model = model
         self.reference = reference
@@ -144,6 +145,7 @@ class LobeFitProblem:
         self.samples = check_positive_int("samples", samples, owner="LobeFitProblem", minimum=16)
         self.defensive = float(check_range("defensive", defensive, 0.0, 1.0, high_open=True))
         self.norm = check_choice("norm", norm, NORMS, owner="LobeFitProblem")
+        self.chi2_floor = check_chi2_floor(self.norm, chi2_floor)
         self.closed_form = closed_form
         self.resample_model = check_positive_int(
             "resample_model", resample_model, owner="LobeFitProblem", minimum=0
@@ -218,6 +220,7 @@ class LobeFitProblem:
             "polish": self.polish,
             # only when given: a GGX problem's config (and the sweep's hash) stays as it was
             **({} if self.reference is None else {"reference": self.reference.config}),
+            **({} if self.chi2_floor is None else {"chi2_floor": self.chi2_floor}),
         }
 
     def _cell(self, coords: Mapping[str, float]) -> tuple[float, float]:
@@ -289,6 +292,7 @@ class LobeFitProblem:
             norm=self.norm,
             closed_form=self.closed_form,
             resample_model=self.resample_model,
+            chi2_floor=self.chi2_floor,
         )
 
     def fit_cell(self, coords: dict[str, float], hint: np.ndarray | None, seed: int) -> CellResult:
