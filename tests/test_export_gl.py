@@ -150,6 +150,38 @@ def test_hybrid_gl_matches_software(gl, env, sg_chain, tmp_path, name, roughness
     assert rel.max() < 1e-4  # measured 1.4e-5; dropping the mirror angle gives 0.6-4 (O(1))
 
 
+def test_a_wide_ggx_tap_reads_the_chains_last_level_on_gl(gl, env, sg_chain, tmp_path):
+    # GGX kernels past alpha 1 (ggx_alpha_max = 2) read the chain's 1 x 1 level of alpha 2: the
+    # exported shader's level rule and the chain's length agree with the software shader's.
+    ggx_chain = prefilter_ggx(env, size=16)
+    assert ggx_chain.alpha[-1] == 2.0
+    model = HybridLobes(1, amplitude="equal-energy", ggx_alpha_max=2.0)
+
+    def with_alpha(values):  # the guess table with other kernel alphas (already LUT-encoded)
+        out = guess_table(model, ibl_domain(6, 8), samples=128)
+        ds = out.table.copy()
+        ds["ggx_alpha"] = ds["ggx_alpha"] * 0 + values
+        object.__setattr__(out, "table", ds)
+        return out
+
+    table = with_alpha(np.linspace(1.1, 2.0, 8))  # along cos_theta
+    scene = sphere_scene(SIZE, 0.9)
+    path = tmp_path / "hybrid.frag"
+    layout = write_hybrid_shader(
+        table, path, ChainConstants.of(sg_chain), ChainConstants.of(ggx_chain)
+    )
+    img = _render(
+        gl, path, layout, "sgChain", sg_chain, "hybridIBL(n, v.xyz, materialRoughness)", scene,
+        {"materialRoughness": 0.9}, extra_cubes={"ggxChain": ggx_chain},
+    )  # fmt: skip
+    want = shade_hybrid(scene, sg_chain, ggx_chain, table)
+    rel = _compare(img, want, scene.mask)
+    assert rel.max() < 1e-4
+    # and the wide levels are read: the same table clamped to alpha 1 renders differently
+    other = shade_hybrid(scene, sg_chain, ggx_chain, with_alpha(1.0))
+    assert np.abs(other - want)[scene.mask].max() > 1e-2 * np.abs(want)[scene.mask].max()
+
+
 @pytest.mark.parametrize("roughness", [0.3, 0.7])
 def test_asg_gl_matches_ideal_convolution(gl, tmp_path, roughness):
     # The exported ASG shader sums the map's texels as shade_asg_ideal does (same frames, exact

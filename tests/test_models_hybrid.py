@@ -145,3 +145,33 @@ def test_reachable_from_a_fit_config():
     assert job.problem.model.amplitude == "equal-energy"
     with pytest.raises(ApproxlabError, match="lobes"):
         validate_config({**config, "model": {"name": "hybrid", "lobes": 9}})
+
+
+def test_a_wide_ggx_tap_reads_kernels_past_alpha_one():
+    # ggx_alpha_max = 2: the tap may use the chain's last level; the kernel, its integral and
+    # the gradient stay exact there; the default model refuses alpha > 1 and keeps its config
+    wide = HybridLobes(1, amplitude="equal-energy", albedo=0.7, ggx_alpha_max=2.0)
+    assert wide.config == {"lobes": 1, "amplitude": "equal-energy", "ggx_alpha_max": 2.0}
+    assert HybridLobes(1).config == {"lobes": 1, "amplitude": "free"}
+    assert wide.with_albedo(0.5).ggx_alpha_max == 2.0 and "ggx_alpha_max=2" in repr(wide)
+    bounds = wide.default_bounds(view=view_direction(0.5), alpha=0.9)
+    assert bounds[1][1] == 2.0
+    assert HybridLobes(1).default_bounds(view=view_direction(0.5), alpha=0.9)[1][1] == 1.0
+    x = wide.guess(view=view_direction(0.5), alpha=0.9)
+    x[1] = 1.7
+    value = _sphere_integral(lambda d: wide.eval(x, d))
+    assert value == pytest.approx(wide.integral(x), rel=1e-5) and wide.integral(x) == (
+        pytest.approx(0.7)
+    )
+    d = _dirs(300, 3)
+    _, jac = wide.eval_grad(x, d)
+    h = 1e-6 * x[1]
+    e = np.zeros_like(x)
+    e[1] = h
+    fd = (wide.eval(x + e, d) - wide.eval(x - e, d)) / (2 * h)
+    np.testing.assert_allclose(jac[:, 1], fd, atol=1e-6 * np.abs(jac[:, 1]).max() + 1e-12)
+    with pytest.raises(ApproxlabError, match=r"'ggx_alpha' parameter of HybridLobes must be in"):
+        HybridLobes(1, amplitude="equal-energy", albedo=0.7).eval(x, d)
+    for bad in (0.5, 2.5, "2", True):
+        with pytest.raises(ApproxlabError, match="'ggx_alpha_max' parameter of HybridLobes"):
+            HybridLobes(1, ggx_alpha_max=bad)

@@ -61,8 +61,9 @@ def test_gaussian_levels_match_brute_force(studio, gchain):
 # which errs by > 1e-2 (e.g. dropping the n.l factor).
 @pytest.mark.slow
 def test_ggx_levels_match_brute_force(studio, kchain):
-    assert kchain.chain.sizes == (64, 32, 16, 8, 4, 2)
-    np.testing.assert_allclose(kchain.alpha, 2.0 / np.array([64, 32, 16, 8, 4, 2]))
+    # down to the 1 x 1 face of alpha 2, past roughness 1, for the fitted taps' wide kernels
+    assert kchain.chain.sizes == (64, 32, 16, 8, 4, 2, 1)
+    np.testing.assert_allclose(kchain.alpha, 2.0 / np.array([64, 32, 16, 8, 4, 2, 1]))
     for cube, alpha in zip(kchain.chain.levels, kchain.alpha, strict=True):
         assert _level_error(studio, cube, "ggx", alpha) < 3e-3, alpha
 
@@ -139,7 +140,12 @@ def test_level_rules_and_trilinear_sample(studio):
         0.5 * (lv[1].lookup(d) + lv[2].lookup(d)),
     )
     k = prefilter_ggx(env)
-    assert k.alpha[0] == pytest.approx(2 / 16) and k.alpha[-1] >= 1.0
+    assert k.alpha[0] == pytest.approx(2 / 16) and k.alpha[-1] == pytest.approx(2.0)
+    # a kernel alpha past 1 (a fitted tap's) reads the last level; roughness stops at 1
+    np.testing.assert_allclose(k.alpha_to_level([k.alpha[2], 2.0, 1e-9]), [2.0, len(k) - 1, 0.0])
+    np.testing.assert_allclose(k.alpha_to_level(1.0), k.roughness_to_level(1.0))
+    with pytest.raises(ApproxlabError, match=r"'alpha' parameter of GGXChain\.alpha_to_level"):
+        k.alpha_to_level(2.5)
     r = np.sqrt(np.sqrt(k.alpha[1] * k.alpha[2]))
     np.testing.assert_allclose(k.roughness_to_level(r), 1.5)
     np.testing.assert_allclose(

@@ -6,7 +6,6 @@ from scipy.integrate import quad
 
 from approxlab.errors import ApproxlabError
 from approxlab.models.kernels import GGXKernel, SGKernel
-from approxlab.references.ggx import ndf
 from approxlab.render.envmap import EnvMap
 from approxlab.render.prefilter import convolve_brute_force, prefilter_gaussian, prefilter_ggx
 from approxlab.render.taps import ChainTap, kernel_of, sg_lobe_weight
@@ -38,16 +37,19 @@ def _ggx_quad(alpha, power):
     def f(u):
         th = np.arctan(alpha * u)
         h = np.array([np.sin(th), 0.0, np.cos(th)])
-        k = float(ndf(h, alpha)) * np.cos(2 * th)
+        # GGX's D written out (references.ggx.ndf stops at alpha = 1; the kernel goes to 2)
+        a2 = alpha * alpha
+        k = a2 / (np.pi * (h[2] ** 2 * (a2 - 1.0) + 1.0) ** 2) * np.cos(2 * th)
         jac = 2 * np.pi * np.sin(th) * 4 * np.cos(th) * alpha / (1 + (alpha * u) ** 2)
         return k**power * jac
 
     return quad(f, 0.0, 1.0 / alpha, epsrel=1e-12, epsabs=0.0, limit=400)[0]
 
 
-@pytest.mark.parametrize("alpha", [1e-3, 0.02, 0.3, 0.6, 0.8, 0.9, 0.97, 1.0])
+@pytest.mark.parametrize("alpha", [1e-3, 0.02, 0.3, 0.6, 0.8, 0.9, 0.97, 1.0, 1.05, 1.5, 2.0])
 def test_ggx_kernel_integrals_match_quadrature(alpha):
-    # 0.8 .. 1 run through the power series (|alpha^2 - 1| < 0.25), the rest the closed form.
+    # 0.8 .. 1.1 run through the power series (|alpha^2 - 1| < 0.25), the rest the closed form;
+    # past 1 (b > 0) are the wide kernels of the chain's last level.
     k = GGXKernel()
     norm = _ggx_quad(alpha, 1)
     np.testing.assert_allclose(k.norm(alpha), norm, rtol=RTOL_QUAD)
@@ -105,7 +107,7 @@ def test_constant_environment_reads_one_at_every_parameter():
 def test_bad_input():
     with pytest.raises(ApproxlabError, match="'chain' parameter must be a GaussianChain"):
         kernel_of(object())
-    with pytest.raises(ApproxlabError, match=r"'alpha' parameter of GGXKernel must be in \(0, 1\]"):
-        GGXKernel().norm(1.5)
+    with pytest.raises(ApproxlabError, match=r"'alpha' parameter of GGXKernel must be in \(0, 2\]"):
+        GGXKernel().norm(2.5)
     with pytest.raises(ApproxlabError, match="'sharpness' parameter of SGKernel"):
         SGKernel().norm(0.0)

@@ -24,6 +24,7 @@ from typing import Any
 
 from ..errors import ApproxlabError, check_positive_int, check_range
 from ..models.glsl_taps import glsl_float as _num
+from ..models.kernels import GGX_KERNEL_ALPHA_MAX
 
 LANGUAGES = ("glsl", "hlsl")
 DIRECTIONS = ("reflection", "dominant")
@@ -55,11 +56,12 @@ def gaussian_chain_constants(size: int, texels_per_width: float = 2.0) -> ChainC
 
 
 def ggx_chain_constants(size: int, texels_per_width: float = 2.0) -> ChainConstants:
-    """prefilter_ggx's rule: alpha_m = k / N_m, ending at the first level with alpha_m >= 1."""
+    """prefilter_ggx's rule: alpha_m = k / N_m, ending at the first level with alpha_m >=
+    GGX_KERNEL_ALPHA_MAX."""
     size = check_positive_int("size", size, owner="ggx_chain_constants")
     k = float(check_range("texels_per_width", texels_per_width, 0.5, 64.0))
     levels, n = 1, size
-    while n > 1 and k / n < 1.0:
+    while n > 1 and k / n < GGX_KERNEL_ALPHA_MAX:
         n //= 2
         levels += 1
     return ChainConstants(k / size, levels)

@@ -20,6 +20,11 @@ of Gaussians follows and one isotropic kernel cannot. The fit decides per cell h
 shared (w versus the SG amplitudes) and where each tap points, so every view angle gets what works
 there; all parameters are continuous, and the sweep's continuation keeps them smooth.
 
+``ggx_alpha_max`` (default 1, the roughness-1 kernel) bounds ``ggx_alpha``; up to
+GGX_KERNEL_ALPHA_MAX = 2 lets the tap read the split-sum chain's last level, a kernel wider than
+any roughness's (models/kernels.py): rough lobes want it, since the kernel weighs l by
+max(d . l, 0) and the lobe does not.
+
 Taps = 1 + K. ``lobes=0`` is a *fitted split-sum*: one GGX tap with fitted direction, width and
 weight (split-sum fixes them to the reflection/dominant direction, a = alpha, w = E(mu, alpha)).
 
@@ -46,7 +51,7 @@ from .base import (
 )
 from .combined import AMPLITUDE_MODES, MIRROR_RELATIVE_BASE, CombinedMultiLobe
 from .hybrid_runtime import HybridRuntime
-from .kernels import GGXKernel
+from .kernels import GGX_KERNEL_ALPHA_MAX, GGXKernel
 
 GGX_NAMES = ("ggx_angle", "ggx_alpha", "ggx_weight")
 #: Share of the albedo the guess gives the GGX tap when there are SG taps.
@@ -74,7 +79,12 @@ class HybridLobes(HybridRuntime):
     name = "HybridLobes"
 
     def __init__(
-        self, lobes: int = 3, *, amplitude: str = "free", albedo: float | None = None
+        self,
+        lobes: int = 3,
+        *,
+        amplitude: str = "free",
+        albedo: float | None = None,
+        ggx_alpha_max: float = 1.0,
     ) -> None:
         if isinstance(lobes, bool) or not isinstance(lobes, int | np.integer):
             lobes = -1
@@ -84,6 +94,17 @@ class HybridLobes(HybridRuntime):
                 f"{MAX_SG_LOBES}] (the SG taps beside the GGX tap); got {lobes!r}."
             )
         self.count = int(lobes)
+        if (
+            isinstance(ggx_alpha_max, bool)
+            or not isinstance(ggx_alpha_max, int | float)
+            or not 1.0 <= ggx_alpha_max <= GGX_KERNEL_ALPHA_MAX
+        ):
+            raise ApproxlabError(
+                f"The 'ggx_alpha_max' parameter of {self.name} must be a number in [1, "
+                f"{GGX_KERNEL_ALPHA_MAX:g}] (the widest GGX kernel the chain holds); got "
+                f"{ggx_alpha_max!r}."
+            )
+        self.ggx_alpha_max = float(ggx_alpha_max)
         self.amplitude = check_choice("amplitude", amplitude, AMPLITUDE_MODES, owner=self.name)
         self.albedo = check_target_albedo(self.name, albedo, self.amplitude)
         self.kernel = GGXKernel()
@@ -101,13 +122,17 @@ class HybridLobes(HybridRuntime):
         self._n_ggx = len(ggx)
 
     def __repr__(self) -> str:
+        wide = "" if self.ggx_alpha_max == 1.0 else f", ggx_alpha_max={self.ggx_alpha_max:g}"
         return (
-            f"HybridLobes(lobes={self.count}, amplitude={self.amplitude!r}, albedo={self.albedo!r})"
+            f"HybridLobes(lobes={self.count}, amplitude={self.amplitude!r}, "
+            f"albedo={self.albedo!r}{wide})"
         )
 
     def with_albedo(self, albedo: float) -> HybridLobes:
         """The same model with another cell's target albedo (equal-energy only)."""
-        return HybridLobes(self.count, amplitude=self.amplitude, albedo=albedo)
+        return HybridLobes(
+            self.count, amplitude=self.amplitude, albedo=albedo, ggx_alpha_max=self.ggx_alpha_max
+        )
 
     def _target(self) -> float:
         if self.albedo is None:
@@ -124,8 +149,12 @@ class HybridLobes(HybridRuntime):
 
     @property
     def config(self) -> dict[str, object]:
-        """The constructor settings without the per-cell ``albedo``."""
-        return {"lobes": self.count, "amplitude": self.amplitude}
+        """The constructor settings without the per-cell ``albedo`` (``ggx_alpha_max`` only when
+        it is not the default 1, so the tables fitted before it keep their hash)."""
+        out: dict[str, object] = {"lobes": self.count, "amplitude": self.amplitude}
+        if self.ggx_alpha_max != 1.0:
+            out["ggx_alpha_max"] = self.ggx_alpha_max
+        return out
 
     @property
     def lut_meanings(self) -> dict[str, str]:
@@ -146,10 +175,10 @@ class HybridLobes(HybridRuntime):
                     f"The 'ggx_share' parameter of {self.name} must be in [0, 1]; got {share}."
                 )
             weight = share * self._target()
-        if not (ALPHA_MIN <= alpha <= 1.0):
+        if not (ALPHA_MIN <= alpha <= self.ggx_alpha_max):
             raise ApproxlabError(
-                f"The 'ggx_alpha' parameter of {self.name} must be in [{ALPHA_MIN}, 1]; "
-                f"got {alpha}."
+                f"The 'ggx_alpha' parameter of {self.name} must be in [{ALPHA_MIN}, "
+                f"{self.ggx_alpha_max:g}]; got {alpha}."
             )
         if weight < 0.0:
             raise ApproxlabError(
@@ -178,7 +207,7 @@ class HybridLobes(HybridRuntime):
         dk_dc = np.where(up, a2 * (den - cp * (a2 - 1.0)) / (np.pi * den**3), 0.0)
         dk_da2 = np.where(up, cp * (den - a2 * (1.0 + c)) / (np.pi * den**3), 0.0)
         h = _NORM_STEP * alpha
-        hi, lo = min(alpha + h, 1.0), alpha - h
+        hi, lo = min(alpha + h, self.ggx_alpha_max), alpha - h
         dnorm = float(self.kernel.norm(hi) - self.kernel.norm(lo)) / (hi - lo)
         d_angle = dk_dc * (dirs @ daxis[0]) / norm
         d_alpha = dk_da2 * 2.0 * alpha / norm - k * dnorm / norm
@@ -225,11 +254,11 @@ class HybridLobes(HybridRuntime):
         return weight + self._sg_scale(weight) * float(self.sg.integral(rest))
 
     def default_bounds(self, **context) -> list[tuple[float, float]]:
-        """ggx_angle in [-pi/2, pi/2], ggx_alpha in [max(ALPHA_MIN, alpha / 4), 1], ggx_weight up
-        to AMPLITUDE_HEADROOM x albedo; the SG row as the combined model's."""
+        """ggx_angle in [-pi/2, pi/2], ggx_alpha in [max(ALPHA_MIN, alpha / 4), ggx_alpha_max],
+        ggx_weight up to AMPLITUDE_HEADROOM x albedo; the SG row as the combined model's."""
         ctx = self._context(context)
         low = ALPHA_MIN if ctx.alpha is None else max(ALPHA_MIN, 0.25 * ctx.alpha)
-        bounds = [(-np.pi / 2, np.pi / 2), (low, 1.0)]
+        bounds = [(-np.pi / 2, np.pi / 2), (low, self.ggx_alpha_max)]
         if self.amplitude == "free":
             bounds.append((0.0, AMPLITUDE_HEADROOM * ctx.albedo))
         elif self.sg is not None:

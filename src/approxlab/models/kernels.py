@@ -23,6 +23,13 @@ The kernels (c = d . l):
   cancel catastrophically as alpha -> 1 (b -> 0), where the series
   int (2x - 1) x^n dx, expanded from (1 + b x)^-m = sum_n C(n + m - 1, m - 1) (-b x)^n, is used
   instead for |b| < SERIES_RADIUS.
+
+  alpha runs up to :data:`GGX_KERNEL_ALPHA_MAX` = 2, past the GGX NDF's usual alpha <= 1: D is a
+  normalized NDF for any alpha > 0 and for alpha > 1 it is flatter than the cosine (b > 0, D
+  grows towards grazing half vectors), so k is a wider kernel than any roughness <= 1 gives.
+  The split-sum chain ends at the level of that alpha (a 1 x 1 face for k = 2 texels per width),
+  and a fitted tap may read it: the kernel weighs l by max(c, 0), which the lobe does not, and a
+  rough lobe is wider than the kernel of its own alpha.
 """
 
 from __future__ import annotations
@@ -103,16 +110,24 @@ class SGKernel:
         return chain.sharpness_to_level(self._check(param))
 
 
+#: The widest GGX kernel alpha: the last level of the split-sum chain (module docstring).
+GGX_KERNEL_ALPHA_MAX = 2.0
+
+
 @dataclass(frozen=True)
 class GGXKernel:
-    """The n = v = r GGX kernel of the split-sum chain; ``param`` is GGX alpha in (0, 1]."""
+    """The n = v = r GGX kernel of the split-sum chain; ``param`` is GGX alpha in
+    (0, GGX_KERNEL_ALPHA_MAX]."""
 
     name: str = "ggx"
     param_name: str = "alpha"
 
     def _check(self, param: Any) -> np.ndarray:
         return np.asarray(
-            check_range("alpha", param, 0.0, 1.0, owner="GGXKernel", low_open=True), np.float64
+            check_range(
+                "alpha", param, 0.0, GGX_KERNEL_ALPHA_MAX, owner="GGXKernel", low_open=True
+            ),
+            np.float64,
         )
 
     def shape(self, param: Any, cos: Any) -> np.ndarray:
@@ -149,7 +164,7 @@ class GGXKernel:
 
     def level(self, chain: Any, param: Any) -> np.ndarray:
         """The chain's fractional mip level for alpha (log2(alpha / alpha_0), clamped)."""
-        return chain.roughness_to_level(np.sqrt(self._check(param)))
+        return chain.alpha_to_level(self._check(param))
 
 
 #: The kernels by name, the ``kernel`` of a :class:`approxlab.models.protocol.Tap`.

@@ -67,6 +67,9 @@ def hybrid_table(table: xr.Dataset, lobes: int | None = None) -> LobeTable:
         if not isinstance(section, dict) or "lobes" not in section:
             raise ApproxlabError(f"The table's config names no hybrid lobe count: {section!r}.")
         lobes = section["lobes"]
+        return HybridTable(
+            HybridLobes(lobes, ggx_alpha_max=section.get("ggx_alpha_max", 1.0)), table
+        )
     return HybridTable(HybridLobes(lobes), table)
 
 

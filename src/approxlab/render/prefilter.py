@@ -52,11 +52,13 @@ split-sum shader multiplies it by the DFG (scale, bias) table. A GGX lobe's l sp
 
     alpha_m = k Delta_m / 2 = k / N_m = alpha_0 2^m,   lod(alpha) = log_2(alpha / alpha_0),
 
-alpha = max(roughness^2, ALPHA_MIN); the chain ends at the first level with alpha_m >= 1
-(N = 2 for k = 2). The NDF's tails fall only as theta^-4, so the sum runs over the whole
-hemisphere; to keep it fast the kernel is split by a smooth partition of unity into a core and
-annuli of doubling radius, each summed from a source level as coarse as its distance from d
-allows (:func:`_ggx_sums`): far from d the kernel varies only on the scale of theta.
+alpha = max(roughness^2, ALPHA_MIN); the chain ends at the first level with alpha_m >= 2
+(GGX_KERNEL_ALPHA_MAX of models/kernels.py: N = 1 for k = 2), one level past roughness 1, for
+the fitted taps that read a kernel wider than alpha = 1 (split-sum never reads it). The NDF's
+tails fall only as theta^-4, so the sum runs over the whole hemisphere; to keep it fast the
+kernel is split by a smooth partition of unity into a core and annuli of doubling radius, each
+summed from a source level as coarse as its distance from d allows (:func:`_ggx_sums`): far
+from d the kernel varies only on the scale of theta.
 """
 
 from __future__ import annotations
@@ -74,6 +76,7 @@ from ..errors import (
     check_positive_int,
     check_range,
 )
+from ..models.kernels import GGX_KERNEL_ALPHA_MAX
 from ..references import microfacet as mf
 from ..references.microfacet import alpha_from_roughness, check_roughness
 from .cubemap import Cubemap, MipChain, cube_texel_directions
@@ -372,8 +375,8 @@ def convolve(
     """The fast normalized convolution of ``env`` at directions (..., 3), RGB (..., 3).
 
     ``kernel`` 'gaussian' (``param`` = sharpness lambda > 0) or 'ggx' (``param`` = alpha in
-    (0, 1]); ``texels``: source texels per sigma (Gaussian) or per 2 alpha (GGX), as in the
-    chains (module docstring).
+    (0, GGX_KERNEL_ALPHA_MAX]); ``texels``: source texels per sigma (Gaussian) or per 2 alpha
+    (GGX), as in the chains (module docstring).
     """
     owner = "convolve"
     env = check_envmap(env, owner)
@@ -381,7 +384,7 @@ def convolve(
     if kernel == "gaussian":
         check_range("param", param, 0.0, np.inf, owner=owner, low_open=True, high_open=True)
     else:
-        check_range("param", param, 0.0, 1.0, owner=owner, low_open=True)
+        check_range("param", param, 0.0, GGX_KERNEL_ALPHA_MAX, owner=owner, low_open=True)
     check_range("texels", texels, 1.0, 64.0, owner=owner)
     d = check_directions("dirs", dirs, owner=owner)
     flat = _unit(d.reshape(-1, 3))
@@ -516,6 +519,15 @@ class GGXChain(_LogChain):
         owner = "GGXChain.roughness_to_level"
         return self._lod(alpha_from_roughness(check_roughness(roughness, owner)))
 
+    def alpha_to_level(self, alpha: Any) -> np.ndarray:
+        """Fractional level log_2(max(alpha, ALPHA_MIN) / alpha_0), clamped; a kernel alpha in
+        (0, GGX_KERNEL_ALPHA_MAX] (a fitted tap's, which may exceed 1)."""
+        a = check_range(
+            "alpha", alpha, 0.0, GGX_KERNEL_ALPHA_MAX, owner="GGXChain.alpha_to_level",
+            low_open=True,
+        )  # fmt: skip
+        return self._lod(np.maximum(np.asarray(a, np.float64), mf.ALPHA_MIN))
+
     def sample(self, dirs: Any, roughness: Any) -> np.ndarray:
         """Radiance (..., 3): bilinear on levels floor(lod), floor(lod) + 1, linear in lod."""
         alpha = alpha_from_roughness(check_roughness(roughness, "GGXChain.sample"))
@@ -573,7 +585,7 @@ def prefilter_ggx(
     """The GGX split-sum chain of ``env``: alpha_m = k / N_m from faces of ``size`` texels.
 
     ``size`` defaults to the largest power of two <= H / 4 (128 for a 1024 x 512 map); the
-    chain ends at the first level with alpha_m >= 1 (module docstring).
+    chain ends at the first level with alpha_m >= GGX_KERNEL_ALPHA_MAX (module docstring).
     """
     owner = "prefilter_ggx"
     env = check_envmap(env, owner)
@@ -584,5 +596,7 @@ def prefilter_ggx(
     def alpha(n: int) -> float:
         return k / n
 
-    chain = _build_levels(env, size, alpha, _ggx_sums, source_texels, last_param=1.0)
+    chain = _build_levels(
+        env, size, alpha, _ggx_sums, source_texels, last_param=GGX_KERNEL_ALPHA_MAX
+    )
     return GGXChain(chain, alpha(size), 2.0)
