@@ -10,6 +10,7 @@ import pytest
 import xarray as xr
 
 from approxlab.cases import beyond_split_sum as bss
+from approxlab.cases.beyond_budget import TARGETS
 from approxlab.cases.beyond_casewise import RATIO_METRIC
 from approxlab.cases.beyond_protocol import (
     CHOOSING_MAPS,
@@ -37,7 +38,7 @@ def _records(values):
     return out
 
 
-def test_summary_targets_and_pareto(tmp_path):
+def test_summary_gains_and_pareto(tmp_path):
     values = {}
     for band in BANDS:
         values[(0.3, "split-sum", band)] = (0.2, 0.2)
@@ -48,10 +49,11 @@ def test_summary_targets_and_pareto(tmp_path):
     summary = geometric_means(_records(values))
     assert summary[(0.3, "split-sum-dominant", "mid")] == pytest.approx(0.2)
     assert summary[(0.3, "hybrid-4", "grazing")] == pytest.approx(0.1)
-    t = bss.targets(summary)
-    assert t["hybrid-4"]["targets_met"] and t["hybrid-4"]["grazing_ratio_min"] == pytest.approx(2)
-    assert not t["hybrid-1"]["never_worse"]
-    assert t["hybrid-1"]["worst_ratio"] == pytest.approx(0.2 / 0.3)
+    costs = {"hybrid-4": {"taps": 4, "lut_values": 10}, "hybrid-1": {"taps": 1, "lut_values": 5}}
+    a = bss.assess(summary, [], [], costs)
+    assert a["hybrid-4"]["worst_gain"]["grazing"]["gain"] == pytest.approx(2)
+    assert a["hybrid-4"]["met"]["grazing"] and a["hybrid-4"]["met"]["mid"]
+    assert a["hybrid-1"]["worst_gain"]["mid"]["gain"] == pytest.approx(0.2 / 0.3)
     front = bss.pareto(summary)
     assert bss.pareto_figure(front, tmp_path / "p.png").stat().st_size > 1000
     # ties stay on the front (neither split-sum variant is strictly lower); hybrid-1 is dominated
@@ -138,6 +140,23 @@ def test_tiny_end_to_end_run(tmp_path, capsys):
             assert c["above_noise"] == sum(r["above_noise"] for r in mine)
         assert set(summary["noise_floor"][side]) == set(BANDS)
     report = (out / "report.md").read_text()
+    # the budget: every table judged on the reporting map, the cheapest named per target
+    budget = summary["budget"]
+    assert set(budget["assessment"]) == set(quick["tables"])
+    assert set(budget["cheapest"]) == set(TARGETS)
+    for method, row in budget["assessment"].items():
+        c = summary["counts"]["reporting"][method]
+        assert (row["cases"], row["above"], row["above_noise"]) == (
+            c["cases"], c["above"], c["above_noise"])  # fmt: skip
+        assert row["met"]["per-case"] == (c["above_noise"] == 0)
+        assert row["taps"] == bss.method_taps(method)
+        assert row["lut_values"] == 4 * 4 * len(bss.shader_table(method, xr.open_dataset(
+            out / f"{method}.nc")).variables)  # fmt: skip
+    for target, pick in budget["cheapest"].items():
+        meeting = [m for m, row in budget["assessment"].items() if row["met"][target]]
+        assert set(pick["meeting"]) == set(meeting)
+        assert (pick["method"] is None) == (not meeting)
+    assert "## The best model per budget (at most 4 taps, reporting maps)" in report
     assert "Choosing maps (used to choose the model): studio." in report
     assert "Reporting maps (never used for choosing): sunset." in report
     assert (out / "ratios.png").stat().st_size > 1000 and (out / "pareto.png").is_file()
@@ -162,7 +181,11 @@ def test_tiny_end_to_end_run(tmp_path, capsys):
     # the smoothed table is hybrid-4's sweep smoothed at the shipped settings, resuming its cells
     smooth = json.loads(xr.open_dataset(out / "hybrid-4-smooth.nc").attrs["config_json"])
     assert smooth["smoothing"] == Smoothing().to_dict()
-    assert {p.name for p in (out / "checkpoints").iterdir()} == {"hybrid-1", "hybrid-4"}
+    assert {p.name for p in (out / "checkpoints").iterdir()} == {
+        "hybrid-1",
+        "hybrid-4",
+        "hybrid-4-chi2",
+    }
     # the same settings again reuse the fitted table: the file is not rewritten
     table = out / "hybrid-1.nc"
     stamp = table.stat().st_mtime_ns

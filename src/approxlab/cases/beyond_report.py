@@ -18,6 +18,7 @@ import numpy as np
 
 from ..atomic import atomic_path, write_text
 from ..render.compare import BANDS, NOISE_METHOD
+from .beyond_budget import GAIN_TARGETS, budget_table
 from .beyond_rings import ring_table
 
 HEATMAP = "ratios.png"
@@ -167,6 +168,23 @@ def _settings_line(s: Mapping[str, Any]) -> str:
     )
 
 
+def _budget_section(budget: Mapping[str, Any] | None) -> list[str]:
+    if not budget:
+        return []
+    need = ", ".join(f"{b} >= {v:g}x" for b, v in GAIN_TARGETS.items())
+    return [
+        "## The best model per budget (at most 4 taps, reporting maps)",
+        "",
+        "Targets: no case above the better split-sum variant by more than its noise floor",
+        f"(`per-case`); geometric-mean gain over it at every roughness {need}; no ring",
+        "(`no-ring`, where the split-sum control is not flagged). Cheapest: fewest taps, then",
+        "fewest LUT values.",
+        "",
+        *budget_table(budget["assessment"], budget["cheapest"]),
+        "",
+    ]
+
+
 def write_report(out: Path, result: Mapping[str, Any], taps: Callable[[str], int]) -> Path:
     """report.md beside summary.json, metrics.json, pareto.png and ratios.png."""
     s, proto = result["settings"], result["protocol"]
@@ -202,6 +220,7 @@ def write_report(out: Path, result: Mapping[str, Any], taps: Callable[[str], int
             sorted({k[1] for k in result["means_reporting"]} - {NOISE_METHOD}),
         ),
         "",
+        *_budget_section(result.get("budget")),
         f"## {chosen}: FLIP / best split-sum FLIP per case (* above 1, ** above 1 + noise)",
         "",
         *_case_table(result["cases"], chosen, [*proto["choosing"], *proto["reporting"]]),

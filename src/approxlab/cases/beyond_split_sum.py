@@ -10,7 +10,10 @@ The evaluation (:func:`run_evaluation`; ``approxlab run beyond-split-sum`` runs 
    the free-amplitude variant (docs/beyond-split-sum.md: why it loses); ``hybrid-image-4`` the 4-tap
    hybrid fitted to the expected image error over natural random environments
    (fitting/image_objective.py); ``combined-<T>``: the talk's combined model, equal energy, with
-   T = 1..4 SG taps (``combined-4`` is the talk's final model).
+   T = 1..4 SG taps (``combined-4`` is the talk's final model); ``*-chi2``: the same models fitted
+   to the relative chi-square (fitting/objectives.py: each direction's error relative to the
+   lobe there, so the tails, where a bright source off the mirror direction still lights a pixel,
+   count); ``*-smooth``: a table's sweep followed by the smoothing passes (fitting/smoothing.py).
 2. **Scenes**: each map is turned about +y so that its brightest texel's mirror highlight falls
    at view angle 10, 35, 55, 70 and 80 degrees on an orthographic sphere
    (:func:`approxlab.render.compare.highlight_placement`); the maps are the five the package
@@ -18,8 +21,9 @@ The evaluation (:func:`run_evaluation`; ``approxlab run beyond-split-sum`` runs 
 3. **Metrics** (:func:`approxlab.render.compare.compare`): HDR-FLIP per view band (normal, mid,
    grazing) for split-sum, split-sum-dominant and every table; records ``{env, highlight_deg,
    scene, roughness, method, band, metric, value}`` in ``metrics.json``; geometric means over maps
-   and rotations (``render.compare.geometric_means``), :func:`targets` checks the targets,
-   :func:`pareto` gives taps vs FLIP per band.
+   and rotations (``render.compare.geometric_means``), :func:`pareto` gives taps vs FLIP per
+   band, and cases/beyond_budget.py judges every configuration of at most 4 taps against the
+   targets on the reporting maps and names the cheapest that meets each.
 4. **Rings** (cases/beyond_rings.py): per (method, roughness) the ring detector on all the
    sphere renders of that roughness together, against the two references; one record each
    (``metric`` "rings") in ``metrics.json``, the table method x roughness in the report.
@@ -33,7 +37,7 @@ import os
 import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import xarray as xr
@@ -43,6 +47,7 @@ from ..errors import check_choice
 from ..render.compare import BANDS, NOISE_METHOD, compare, geometric_means, load_maps, map_names
 from ..render.validate import BASELINES
 from . import refuse_config
+from .beyond_budget import assess, cheapest
 from .beyond_casewise import WorstCases, case_ratios, counts, noise_floor
 from .beyond_protocol import (
     CHOOSING_MAPS,
@@ -58,36 +63,68 @@ from .beyond_rings import RingCheck
 MAP_NAMES = PROTOCOL_MAPS
 #: Taps per method (chain reads per pixel).
 TAPS = {"split-sum": 1, "split-sum-dominant": 1}
-#: The tables :func:`fit_tables` makes: name -> (kind, lobes, objective, amplitude).
-TABLES: dict[str, tuple[str, int, str, str]] = {
-    **{f"hybrid-{t}": ("hybrid", t - 1, "l2", "equal-energy") for t in (1, 2, 3, 4)},
-    "hybrid-free-4": ("hybrid", 3, "l2", "free"),
-    "hybrid-image-4": ("hybrid", 3, "image", "equal-energy"),
-    **{f"combined-{t}": ("combined", t, "l2", "equal-energy") for t in (1, 2, 3, 4)},
-    "hybrid-4-smooth": ("hybrid", 3, "l2", "equal-energy"),
+
+
+class TableSpec(NamedTuple):
+    """One table of :data:`TABLES`: the model family and its settings, and the fit's objective
+    (``l2``: relative L2, ``chi2``: relative chi-square, ``image``: fitting/image_objective.py)."""
+
+    kind: str
+    lobes: int
+    objective: str
+    amplitude: str
+    ggx_alpha_max: float = 1.0
+
+
+#: The tables :func:`fit_tables` makes.
+TABLES: dict[str, TableSpec] = {
+    **{f"hybrid-{t}": TableSpec("hybrid", t - 1, "l2", "equal-energy") for t in (1, 2, 3, 4)},
+    "hybrid-free-4": TableSpec("hybrid", 3, "l2", "free"),
+    "hybrid-image-4": TableSpec("hybrid", 3, "image", "equal-energy"),
+    **{f"combined-{t}": TableSpec("combined", t, "l2", "equal-energy") for t in (1, 2, 3, 4)},
+    "hybrid-4-smooth": TableSpec("hybrid", 3, "l2", "equal-energy"),
+    **{f"hybrid-{t}-chi2": TableSpec("hybrid", t - 1, "chi2", "equal-energy") for t in (2, 3, 4)},
+    "hybrid-4-chi2-smooth": TableSpec("hybrid", 3, "chi2", "equal-energy"),
+    "combined-4-chi2": TableSpec("combined", 4, "chi2", "equal-energy"),
+    # the GGX tap may read the chain's last level, alpha up to 2 (models/kernels.py)
+    **{
+        f"hybrid-{t}-chi2-wide": TableSpec("hybrid", t - 1, "chi2", "equal-energy", 2.0)
+        for t in (1, 2, 3, 4)
+    },
+    "hybrid-4-chi2-wide-smooth": TableSpec("hybrid", 3, "chi2", "equal-energy", 2.0),
 }
 #: Smoothed tables: name -> the table whose sweep they smooth (fitting/smoothing.py, at the
 #: shipped settings ``Smoothing()``); their sweep resumes that table's checkpoint, so only the
 #: smoothing passes cost anything.
-SMOOTHED = {"hybrid-4-smooth": "hybrid-4"}
+SMOOTHED = {
+    "hybrid-4-smooth": "hybrid-4",
+    "hybrid-4-chi2-smooth": "hybrid-4-chi2",
+    "hybrid-4-chi2-wide-smooth": "hybrid-4-chi2-wide",
+}
 Progress = Callable[[str], None]
 
 
 # --- tables ----------------------------------------------------------------------------------
 
 
-def _problem(kind: str, lobes: int, objective: str, amplitude: str, samples: int) -> Any:
-    from ..fitting.image_objective import ImageFitProblem
-    from ..fitting.problem import LobeFitProblem
+def _model(spec: TableSpec) -> Any:
     from ..models import CombinedMultiLobe
     from ..models.hybrid import HybridLobes
 
-    cls = HybridLobes if kind == "hybrid" else CombinedMultiLobe
-    model = cls(lobes, amplitude=amplitude)
+    if spec.kind == "hybrid":
+        return HybridLobes(spec.lobes, amplitude=spec.amplitude, ggx_alpha_max=spec.ggx_alpha_max)
+    return CombinedMultiLobe(spec.lobes, amplitude=spec.amplitude)
+
+
+def _problem(spec: TableSpec, samples: int) -> Any:
+    from ..fitting.image_objective import ImageFitProblem
+    from ..fitting.problem import LobeFitProblem
+
     common = {"samples": samples, "method": "lbfgsb"}
-    if objective == "image":
-        return ImageFitProblem(model, **common)
-    return LobeFitProblem(model, norm="relative-l2", **common)
+    if spec.objective == "image":
+        return ImageFitProblem(_model(spec), **common)
+    norm = {"l2": "relative-l2", "chi2": "relative-chi2"}[spec.objective]
+    return LobeFitProblem(_model(spec), norm=norm, **common)
 
 
 def fit_tables(
@@ -119,7 +156,7 @@ def fit_tables(
     tables: dict[str, xr.Dataset] = {}
     with make_executor(workers) as executor:
         for name in names:
-            problem = _problem(*TABLES[name], samples)
+            problem = _problem(TABLES[name], samples)
             smoothing = Smoothing() if name in SMOOTHED else None
             base = config_hash(sweep_config(problem, domain, seed=seed, **SWEEP_ORDER))
             key = config_hash(
@@ -155,7 +192,7 @@ def _fit(name, problem, domain, seed, executor, out: Path, checkpoint: Path, smo
         problem, domain, seed=seed, executor=executor,
         checkpoint=checkpoint, resume=True, smoothing=smoothing, **SWEEP_ORDER,
     )  # fmt: skip
-    if TABLES[name][3] == "equal-energy":
+    if TABLES[name].amplitude == "equal-energy":
         g = domain.grid()
         e = albedo(g["cos_theta"], alpha_from_roughness(g["roughness"]), samples=16384)
         table["albedo"] = (domain.names, np.asarray(e, dtype=np.float64))
@@ -166,56 +203,22 @@ def _fit(name, problem, domain, seed, executor, out: Path, checkpoint: Path, smo
 
 def shader_table(name: str, table: xr.Dataset) -> Any:
     """The software shader's view of a table of :data:`TABLES`."""
-    from ..models import CombinedMultiLobe
-    from ..models.hybrid import HybridLobes
     from ..render.hybrid_shader import HybridTable
     from ..render.lobe_shaders import LobeTable
 
-    kind, lobes, _, amplitude = TABLES[name]
-    if kind == "hybrid":
-        return HybridTable(HybridLobes(lobes, amplitude=amplitude), table)
-    return LobeTable(CombinedMultiLobe(lobes, amplitude=amplitude), table)
+    spec = TABLES[name]
+    return (HybridTable if spec.kind == "hybrid" else LobeTable)(_model(spec), table)
 
 
 def method_taps(name: str) -> int:
     """Chain reads per pixel of a method."""
     if name in TAPS:
         return TAPS[name]
-    kind, lobes, _, _ = TABLES[name]
-    return lobes + 1 if kind == "hybrid" else lobes
+    spec = TABLES[name]
+    return spec.lobes + 1 if spec.kind == "hybrid" else spec.lobes
 
 
 # --- summaries -------------------------------------------------------------------------------
-
-
-def targets(
-    summary: Mapping[tuple[float, str, str], float], *, max_taps: int = 4, factor: float = 1.5
-) -> dict[str, dict[str, Any]]:
-    """Per method with at most ``max_taps`` taps: never worse than the best split-sum variant in
-    any band and roughness (``never_worse``), the worst ratio best-split-sum / method in the
-    grazing band (``grazing_ratio_min``; the target needs >= ``factor``), and both targets."""
-    rough = sorted({k[0] for k in summary})
-    methods = sorted({k[1] for k in summary} - {*BASELINES, NOISE_METHOD})
-    out = {}
-    for m in methods:
-        if method_taps(m) > max_taps:
-            continue
-        ratios = {}
-        for r in rough:
-            for band in BANDS:
-                best = min(summary[(r, b, band)] for b in BASELINES)
-                ratios[(r, band)] = best / summary[(r, m, band)]
-        grazing = [ratios[(r, "grazing")] for r in rough]
-        never_worse = all(v >= 1.0 for v in ratios.values())
-        out[m] = {
-            "taps": method_taps(m),
-            "never_worse": never_worse,
-            "worst_ratio": float(min(ratios.values())),
-            "grazing_ratio_min": float(min(grazing)),
-            "grazing_ratios": {str(r): float(v) for r, v in zip(rough, grazing, strict=True)},
-            "targets_met": bool(never_worse and min(grazing) >= factor),
-        }
-    return out
 
 
 def pareto(summary: Mapping[tuple[float, str, str], float]) -> dict[str, dict[str, Any]]:
@@ -322,16 +325,39 @@ def summary_records(summary: Mapping[tuple[float, str, str], float]) -> list[dic
     ]
 
 
+def method_costs(tables: Mapping[str, xr.Dataset]) -> dict[str, dict[str, int]]:
+    """What each table costs at run time: chain reads per pixel (``taps``) and the values its
+    LUT holds (``lut_values``: the shader's LUT variables x texels)."""
+    out = {}
+    for name, table in tables.items():
+        shader = shader_table(name, table)
+        texels = int(np.prod([table.sizes[d] for d in ("roughness", "cos_theta")]))
+        out[name] = {"taps": method_taps(name), "lut_values": len(shader.variables) * texels}
+    return out
+
+
 def analyse(
-    records: Sequence[Mapping[str, Any]], maps: Sequence[str], choosing: Sequence[str]
+    records: Sequence[Mapping[str, Any]],
+    maps: Sequence[str],
+    choosing: Sequence[str],
+    costs: Mapping[str, Mapping[str, int]] | None = None,
+    rings: Sequence[Mapping[str, Any]] = (),
 ) -> dict[str, Any]:
     """The protocol's view of the records: per-case ratios, the model chosen on the choosing maps
     (:func:`~.beyond_protocol.choose` never sees a reporting map's case), counts and noise floors
-    per side, geometric means on the reporting maps."""
+    per side, geometric means on the reporting maps, and with ``costs`` the budget
+    (cases/beyond_budget.py): every configuration against the targets on the reporting maps and
+    the cheapest meeting each. ``rings``: the ring records (a ring is a table's, found on the
+    spheres of every map)."""
     pick, held = split_maps(maps, choosing)
     cases = case_ratios(records)
     chosen = choose([c for c in cases if c["env"] in pick], pick, method_taps)
     means = geometric_means(records, envs=held)
+    budget = None
+    if costs is not None:
+        held_cases = [c for c in cases if c["env"] in held]
+        assessment = assess(means, held_cases, rings, costs)
+        budget = {"assessment": assessment, "cheapest": cheapest(assessment)}
     return {
         "protocol": {"choosing": pick, "reporting": held, "chosen": chosen},
         "cases": cases,
@@ -341,7 +367,7 @@ def analyse(
             "reporting": noise_floor(records, held),
         },
         "means_reporting": means,
-        "targets_reporting": targets(means),
+        "budget": budget,
     }
 
 
@@ -393,8 +419,8 @@ def run_evaluation(
     )  # fmt: skip
     t2 = time.perf_counter()
     summary = geometric_means(records)
-    analysis = analyse(records, maps, choosing)
     ring_records = rings.records()
+    analysis = analyse(records, maps, choosing, method_costs(fitted), ring_records)
     write_json(out / "metrics.json", [*records, *analysis["cases"], *ring_records])
     result = {
         "settings": {
@@ -411,8 +437,7 @@ def run_evaluation(
         "noise_floor": analysis["noise_floor"],
         "summary": summary_records(summary),
         "summary_reporting": summary_records(analysis["means_reporting"]),
-        "targets": targets(summary),
-        "targets_reporting": analysis["targets_reporting"],
+        "budget": analysis["budget"],
         "pareto": pareto(summary),
         "rings": [{k: v for k, v in r.items() if k != "statistic_by_ring"} for r in ring_records],
     }
@@ -427,7 +452,8 @@ def run_evaluation(
 PRESETS: dict[str, dict[str, Any]] = {
     "quick": {"grid": 4, "samples": 256, "size": 32, "spp": 64, "env_height": 64,
               "maps": ["studio", "sunset"], "roughness": (0.3, 0.8), "highlights": (55.0,),
-              "tables": ("hybrid-1", "hybrid-4", "hybrid-4-smooth"), "workers": 1},
+              "tables": ("hybrid-1", "hybrid-4", "hybrid-4-smooth", "hybrid-4-chi2"),
+              "workers": 1},
     "standard": {"grid": 16, "samples": 4096, "size": 128, "spp": 512, "env_height": 256,
                  "roughness": ROUGHNESS, "highlights": HIGHLIGHTS_DEG},
     "full": {"grid": 16, "samples": 4096, "size": 192, "spp": 1024, "env_height": None,
@@ -476,9 +502,9 @@ __all__ = [
     "TABLES",
     "analyse",
     "fit_tables",
+    "method_costs",
     "method_taps",
     "pareto",
     "run",
     "run_evaluation",
-    "targets",
 ]
