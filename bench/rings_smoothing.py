@@ -20,15 +20,20 @@ import numpy as np
 
 def fit(out: Path, passes: int, weight: float):
     """(unsmoothed, smoothed) hybrid-4 tables; the smoothed sweep resumes the first's cells."""
-    from approxlab.cases.beyond_split_sum import SWEEP_ORDER, TABLES, _problem, fit_tables
-    from approxlab.domain import Axis, Domain
+    from approxlab.cases.beyond_split_sum import (
+        SWEEP_ORDER,
+        TABLES,
+        _problem,
+        fit_tables,
+        table_domain,
+    )
     from approxlab.fitting.executors import make_executor
     from approxlab.fitting.sweep import sweep, sweep_config
     from approxlab.provenance import config_hash
 
     base = fit_tables(out, names=["hybrid-4"], grid=16, samples=4096, workers=2)["hybrid-4"]
-    problem = _problem(*TABLES["hybrid-4"], 4096)
-    domain = Domain([Axis("roughness", 16), Axis("cos_theta", 16)])
+    problem = _problem(TABLES["hybrid-4"], 4096)
+    domain = table_domain(16)
     key = config_hash(sweep_config(problem, domain, seed=0, **SWEEP_ORDER))
     with make_executor(2) as executor:
         smooth = sweep(

@@ -348,3 +348,13 @@ def test_the_ring_step_flags_a_table_with_a_jump_and_not_split_sum():
     assert jump["found"] and any(0.6 < r < 0.78 for r in jump["rho"]), jump
     for method in (*BASELINES, "smooth"):
         assert by_method[method]["found"] is False, by_method[method]
+
+
+def test_tables_have_a_row_at_roughness_one():
+    # centre-sampled rows end at 1 - 1 / (2 grid), and clamp-to-edge would hand an r = 1 pixel
+    # that row's lobe; node rows put the last one at exactly 1, read there unblended
+    domain = bss.table_domain(16)
+    rough = domain["roughness"].values
+    assert rough[0] == bss.ROUGHNESS_LOW and rough[-1] == 1.0 and rough.size == 16
+    assert domain["roughness"].to_index(1.0) == 15.0
+    assert domain["roughness"].to_index(bss.ROUGHNESS_LOW) == 0.0

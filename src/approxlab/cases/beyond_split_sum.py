@@ -87,11 +87,7 @@ TABLES: dict[str, TableSpec] = {
     "hybrid-4-chi2-smooth": TableSpec("hybrid", 3, "chi2", "equal-energy"),
     "combined-4-chi2": TableSpec("combined", 4, "chi2", "equal-energy"),
     # the GGX tap may read the chain's last level, alpha up to 2 (models/kernels.py)
-    **{
-        f"hybrid-{t}-chi2-wide": TableSpec("hybrid", t - 1, "chi2", "equal-energy", 2.0)
-        for t in (1, 2, 3, 4)
-    },
-    "hybrid-4-chi2-wide-smooth": TableSpec("hybrid", 3, "chi2", "equal-energy", 2.0),
+    "hybrid-4-chi2-wide": TableSpec("hybrid", 3, "chi2", "equal-energy", 2.0),
 }
 #: Smoothed tables: name -> the table whose sweep they smooth (fitting/smoothing.py, at the
 #: shipped settings ``Smoothing()``); their sweep resumes that table's checkpoint, so only the
@@ -99,7 +95,6 @@ TABLES: dict[str, TableSpec] = {
 SMOOTHED = {
     "hybrid-4-smooth": "hybrid-4",
     "hybrid-4-chi2-smooth": "hybrid-4-chi2",
-    "hybrid-4-chi2-wide-smooth": "hybrid-4-chi2-wide",
 }
 Progress = Callable[[str], None]
 
@@ -142,7 +137,6 @@ def fit_tables(
     tables carry ``albedo`` (E(mu, alpha) at the cells), which their equal-energy shader reads.
     A table of :data:`SMOOTHED` is its twin's sweep plus the smoothing passes; the sweep resumes
     the twin's checkpoint (fitting it first if needed), and the smoothing keys its file's hash."""
-    from ..domain import Axis, Domain
     from ..fitting.executors import make_executor
     from ..fitting.smoothing import Smoothing
     from ..fitting.sweep import sweep_config
@@ -152,7 +146,7 @@ def fit_tables(
     for name in names:
         check_choice("names", name, TABLES, owner="fit_tables")
     out = Path(out_dir)
-    domain = Domain([Axis("roughness", grid), Axis("cos_theta", grid)])
+    domain = table_domain(grid)
     tables: dict[str, xr.Dataset] = {}
     with make_executor(workers) as executor:
         for name in names:
@@ -174,6 +168,24 @@ def fit_tables(
             if progress is not None:
                 progress(f"fitted {name} in {tables[name].attrs['fit_seconds']:.0f} s")
     return tables
+
+
+#: The first roughness row of every table. Rows sit on nodes, both ends included, so that
+#: roughness 1 has a row of its own: with texel-centre rows the last row is at 1 - 1 / (2 grid)
+#: (0.969 for 16) and clamp-to-edge hands an r = 1 pixel that row's lobe (alpha 0.94, its E):
+#: on sunset and city every hybrid then lost to split-sum at r = 1 (0.74-0.91x), and with the
+#: node row it wins (1.04-1.22x). The first row, 0.02, is as sharp as a fit stays well posed.
+ROUGHNESS_LOW = 0.02
+
+
+def table_domain(grid: int) -> Any:
+    """The (roughness, cos_theta) domain of the evaluation's tables: ``grid`` roughness nodes
+    from :data:`ROUGHNESS_LOW` to 1, ``grid`` texel-centre cos_theta cells."""
+    from ..domain import Axis, Domain
+
+    return Domain(
+        [Axis("roughness", grid, low=ROUGHNESS_LOW, sampling="node"), Axis("cos_theta", grid)]
+    )
 
 
 #: The traversal of every table: continuation from normal incidence towards grazing.
@@ -471,8 +483,6 @@ def run(
     """``approxlab run beyond-split-sum``: the evaluation at a preset on the protocol's maps;
     writes report.md, metrics.json, summary.json, pareto.png and ratios.png into ``out_dir``;
     returns report.md."""
-    from .beyond_report import HEATMAP, WORST_FIGURE, heatmap, write_report
-
     refuse_config("beyond-split-sum", config)
     check_choice("preset", preset, PRESETS, owner="beyond-split-sum")
     out = Path(out_dir)
@@ -485,6 +495,15 @@ def run(
 
     result = run_evaluation(out, progress=step, **PRESETS[preset])
     result["settings"]["preset"] = preset
+    return write_outputs(out, result)
+
+
+def write_outputs(out_dir: str | os.PathLike[str], result: Mapping[str, Any]) -> Path:
+    """pareto.png, ratios.png, worst.png and report.md of a :func:`run_evaluation` result in
+    ``out_dir`` (what ``run`` writes after the evaluation); returns report.md."""
+    from .beyond_report import HEATMAP, WORST_FIGURE, heatmap, write_report
+
+    out = Path(out_dir)
     pareto_figure(result["pareto"], out / "pareto.png")
     analysis = result["analysis"]
     heatmap(analysis["cases"], result["settings"]["maps"], out / HEATMAP)
@@ -507,4 +526,5 @@ __all__ = [
     "pareto",
     "run",
     "run_evaluation",
+    "write_outputs",
 ]
