@@ -2,10 +2,11 @@
 difference"): the beyond-split-sum evaluation's hybrid-4 table (16 x 16 cells, 4096 directions,
 seed 0) against variants of one setting each, on two reporting maps at the standard preset's
 sizes (maps at 512 x 256, sphere 128 px, plane 256 x 128, references at 512 spp, seeds 0 and 1),
-roughness 0.3 / 0.6 / 0.8, highlights at 10 / 40 / 70 / 85 degrees plus the plane:
+roughness 0.3 / 0.6 / 0.8 / 1, highlights at 10 / 40 / 70 / 85 degrees plus the plane:
 
 - the LUT: 32 x 32 cells; a cos_theta axis with the ``square`` mapping (denser at grazing);
-  16 roughness x 32 square-mapped cos_theta cells;
+  16 roughness x 32 square-mapped cos_theta cells; texel-centre roughness rows instead of the
+  evaluation's nodes (no row at r = 1);
 - the objective: the relative chi-square at floors 0.1, 0.01 (the default) and 0.001.
 
 Prints, per roughness and band, best split-sum FLIP / the table's FLIP (geometric means over
@@ -25,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROUGHNESS = (0.3, 0.6, 0.8)
+ROUGHNESS = (0.3, 0.6, 0.8, 1.0)
 HIGHLIGHTS = (10.0, 40.0, 70.0, 85.0)
 
 
@@ -48,6 +49,11 @@ def variants():
         **{
             f"chi2-floor-{f:g}": (grid16, "relative-chi2", f) for f in (0.1, 0.01, 0.001)
         },
+        # texel-centre roughness rows (the last at 0.969): what an r = 1 pixel reads without
+        # a node row at 1
+        "rows-centre": (
+            Domain([Axis("roughness", 16), Axis("cos_theta", 16)]), "relative-l2", None
+        ),
     }  # fmt: skip
 
 
