@@ -5,9 +5,10 @@ sizes (maps at 512 x 256, sphere 128 px, plane 256 x 128, references at 512 spp,
 roughness 0.3 / 0.6 / 0.8 / 1, highlights at 10 / 40 / 70 / 85 degrees plus the plane:
 
 - the LUT: 32 x 32 cells; a cos_theta axis with the ``square`` mapping (denser at grazing);
-  16 roughness x 32 square-mapped cos_theta cells; texel-centre roughness rows instead of the
-  evaluation's nodes (no row at r = 1);
-- the objective: the relative chi-square at floors 0.1, 0.01 (the default) and 0.001.
+  16 roughness x 32 square-mapped cos_theta cells;
+- the objective: the relative chi-square at floors 0.1, 0.01 (the default) and 0.001;
+- the rows: the chi-square fit on texel-centre roughness rows instead of the evaluation's nodes
+  (no row at r = 1).
 
 Prints, per roughness and band, best split-sum FLIP / the table's FLIP (geometric means over
 maps and angles, sphere), and per table the cases above the better split-sum variant (at all,
@@ -50,9 +51,9 @@ def variants():
             f"chi2-floor-{f:g}": (grid16, "relative-chi2", f) for f in (0.1, 0.01, 0.001)
         },
         # texel-centre roughness rows (the last at 0.969): what an r = 1 pixel reads without
-        # a node row at 1
-        "rows-centre": (
-            Domain([Axis("roughness", 16), Axis("cos_theta", 16)]), "relative-l2", None
+        # a node row at 1; with the chi-square fit, to compare with chi2-floor-0.01
+        "chi2-rows-centre": (
+            Domain([Axis("roughness", 16), Axis("cos_theta", 16)]), "relative-chi2", None
         ),
     }  # fmt: skip
 

@@ -45,7 +45,13 @@ def test_variants_are_the_models_the_talk_tried():
     assert models["combined-free"]["amplitude"] == "free"
     assert models["combined-artifact-free"]["artifact_free"] is True
     # the hybrid-4 (docs/beyond-split-sum.md): one GGX tap, three SG taps; lobes overrides K
-    assert models["hybrid"] == {"name": "hybrid", "lobes": 3, "amplitude": "equal-energy"}
+    # (the validated section fills the constructor's defaults: the roughness-1 widest GGX kernel)
+    assert models["hybrid"] == {
+        "name": "hybrid",
+        "lobes": 3,
+        "amplitude": "equal-energy",
+        "ggx_alpha_max": 1.0,
+    }
     assert builtin_config("ggx-hybrid", "quick", lobes=1)["model"]["lobes"] == 1
 
 

@@ -73,7 +73,7 @@ HYBRID = {
 def test_hybrid_shaders_validate(tmp_path, name, lang):
     # export_table on the table file: a hybrid config_json gets the hybrid shader, with the
     # Gaussian chain of 256-texel faces (lambda_0 = 256^2 / 16, levels 256 .. 1) and the GGX
-    # chain at half that size (alpha_0 = 2 / 128, levels until alpha_m = 2 / N_m reaches 1: N = 2)
+    # chain at half that size (alpha_0 = 2 / 128, levels until alpha_m = 2 / N_m reaches 2: N = 1)
     table = guess_table(HYBRID[name], ibl_domain(3, 4), samples=64)
     path = tmp_path / f"s.{lang}"
     files = export_table(table.table, path, lang)
@@ -81,7 +81,7 @@ def test_hybrid_shaders_validate(tmp_path, name, lang):
     glslang_check(path, lang, tmp_path)
     text = path.read_text()
     assert "SG_LAMBDA0 = 4096.0" in text and "SG_MAX_LEVEL = 8.0" in text
-    assert "GGX_ALPHA0 = 0.015625" in text and "GGX_MAX_LEVEL = 6.0" in text
+    assert "GGX_ALPHA0 = 0.015625" in text and "GGX_MAX_LEVEL = 7.0" in text
     assert text.count("read_ggxChain(") == 2  # its definition and the one GGX tap
     assert f"LOBE_COUNT = {HYBRID[name].count};" in text
     for variable in table.variables:  # the layout comment names every channel

@@ -53,12 +53,11 @@ split-sum shader multiplies it by the DFG (scale, bias) table. A GGX lobe's l sp
     alpha_m = k Delta_m / 2 = k / N_m = alpha_0 2^m,   lod(alpha) = log_2(alpha / alpha_0),
 
 alpha = max(roughness^2, ALPHA_MIN); the chain ends at the first level with alpha_m >= 2
-(GGX_KERNEL_ALPHA_MAX of models/kernels.py: N = 1 for k = 2), one level past roughness 1, for
-the fitted taps that read a kernel wider than alpha = 1 (split-sum never reads it). The NDF's
-tails fall only as theta^-4, so the sum runs over the whole hemisphere; to keep it fast the
-kernel is split by a smooth partition of unity into a core and annuli of doubling radius, each
-summed from a source level as coarse as its distance from d allows (:func:`_ggx_sums`): far
-from d the kernel varies only on the scale of theta.
+(GGX_KERNEL_ALPHA_MAX, models/kernels.py; N = 1 for k = 2), past roughness 1 for fitted wide
+taps. The NDF's tails fall only as theta^-4, so the sum runs over the whole hemisphere; to keep
+it fast the kernel is split by a smooth partition of unity into a core and annuli of doubling
+radius, each summed from a source level as coarse as its distance from d allows
+(:func:`_ggx_sums`): far from d the kernel varies only on the scale of theta.
 """
 
 from __future__ import annotations
@@ -522,10 +521,8 @@ class GGXChain(_LogChain):
     def alpha_to_level(self, alpha: Any) -> np.ndarray:
         """Fractional level log_2(max(alpha, ALPHA_MIN) / alpha_0), clamped; a kernel alpha in
         (0, GGX_KERNEL_ALPHA_MAX] (a fitted tap's, which may exceed 1)."""
-        a = check_range(
-            "alpha", alpha, 0.0, GGX_KERNEL_ALPHA_MAX, owner="GGXChain.alpha_to_level",
-            low_open=True,
-        )  # fmt: skip
+        owner = "GGXChain.alpha_to_level"
+        a = check_range("alpha", alpha, 0.0, GGX_KERNEL_ALPHA_MAX, owner=owner, low_open=True)
         return self._lod(np.maximum(np.asarray(a, np.float64), mf.ALPHA_MIN))
 
     def sample(self, dirs: Any, roughness: Any) -> np.ndarray:
