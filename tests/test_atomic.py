@@ -120,3 +120,47 @@ def test_a_killed_writers_temporary_file_is_removed_by_the_next_write_there(tmp_
         live.wait()
     write_text(tmp_path / "again.txt", "x")  # the other writer is gone now too
     assert sorted(p.name for p in tmp_path.iterdir()) == [".notes.tmp", "again.txt", "report.txt"]
+
+
+def test_a_final_transaction_holds_signals_until_released(tmp_path):
+    # the command's last writes: once they landed, a Ctrl-C (its run record, its last lines)
+    # counts as after the command, until the CLI releases the hold as it exits
+    with transaction(final=True):
+        write_text(tmp_path / "table.nc", "t")
+    try:
+        signal.raise_signal(signal.SIGINT)  # swallowed: the command is done
+        signal.raise_signal(signal.SIGTERM)
+        assert (tmp_path / "table.nc").read_text() == "t"
+    finally:
+        atomic.release_final_hold()
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    with pytest.raises(KeyboardInterrupt):
+        signal.raise_signal(signal.SIGINT)
+    # a plain transaction restores the handlers at once
+    with transaction():
+        write_text(tmp_path / "other.txt", "o")
+    with pytest.raises(KeyboardInterrupt):
+        signal.raise_signal(signal.SIGINT)
+    # a final transaction that fails holds nothing
+    with pytest.raises(RuntimeError), transaction(final=True):
+        write_text(tmp_path / "never.txt", "n")
+        raise RuntimeError("refused")
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_the_cli_releases_the_final_hold(tmp_path, capsys):
+    # an in-process `approxlab fit` ends with its final transaction: main releases the hold
+    from approxlab.cli import main
+
+    config = tmp_path / "fit.toml"
+    config.write_text(
+        '[domain.roughness]\nsize = 2\n[domain.cos_theta]\nsize = 2\n[model]\nname = "sg"\n'
+        "[objective]\nsamples = 64\n"
+    )
+    with pytest.raises(SystemExit) as info:
+        main(["fit", str(config), "--out", str(tmp_path / "o"), "--workers", "1",
+              "--store", str(tmp_path / "runs.sqlite")])  # fmt: skip
+    assert info.value.code == 0, capsys.readouterr().err
+    assert (tmp_path / "o" / "table.nc").is_file()
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert not atomic._FINAL_HOLDS

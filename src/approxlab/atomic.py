@@ -26,6 +26,7 @@ import threading
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 
 @dataclass
@@ -132,11 +133,17 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
 
 
 @contextlib.contextmanager
-def transaction() -> Iterator[None]:
+def transaction(*, final: bool = False) -> Iterator[None]:
     """All atomic writes of the block land together, or none of them (see the module doc).
 
     Nested transactions join the outer one. Code inside must not read back a file it wrote in
     the same block (the file appears at its name only when the block ends).
+
+    ``final``: the command's last writes. Once they have landed the command is done, so the
+    signals held during the renames stay held for the rest of it (its run-store record and its
+    last lines), and a Ctrl-C or SIGTERM there cannot report as interrupted a command whose
+    files are all in place; :func:`release_final_hold` (the CLI calls it as it exits) restores
+    the handlers.
     """
     if _TRANSACTION.get() is not None:
         yield
@@ -150,7 +157,7 @@ def transaction() -> Iterator[None]:
         _rollback(staged)
         raise
     _TRANSACTION.reset(token)
-    with _signals_held():  # a Ctrl-C here counts as after the last rename
+    with _signals_held(keep=final):  # a Ctrl-C here counts as after the last rename
         try:
             for tmp, path in staged.renames:
                 _commit_file(tmp, path)
@@ -162,8 +169,29 @@ def transaction() -> Iterator[None]:
 _HELD_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
+#: Handlers that final transactions replaced, restored by :func:`release_final_hold`.
+_FINAL_HOLDS: list[dict[int, Any]] = []
+
+
+def release_final_hold() -> None:
+    """Restore the signal handlers that ``transaction(final=True)`` left holding, where the hold
+    is still installed (an outer block that put its own handlers back meanwhile wins)."""
+    while _FINAL_HOLDS:
+        previous = _FINAL_HOLDS.pop()
+        held = {
+            s: h for s, h in previous.items() if signal.getsignal(s) is _taken_as_after_the_commit
+        }
+        _restore(held)
+
+
+def _restore(previous: dict[int, Any]) -> None:
+    for signum, handler in previous.items():
+        if handler is not None:  # None: a handler set outside Python, left as it is
+            signal.signal(signum, handler)
+
+
 @contextlib.contextmanager
-def _signals_held() -> Iterator[None]:
+def _signals_held(keep: bool = False) -> Iterator[None]:
     """Hold off Ctrl-C and SIGTERM while a transaction renames its files: a signal in the middle
     of the renames would leave half the files renamed, and one after them would report as
     interrupted a command whose files are all in place. A signal that arrives here is taken as
@@ -177,10 +205,13 @@ def _signals_held() -> Iterator[None]:
     previous = {s: signal.signal(s, _taken_as_after_the_commit) for s in _HELD_SIGNALS}
     try:
         yield
-    finally:
-        for signum, handler in previous.items():
-            if handler is not None:  # None: a handler set outside Python, left as it is
-                signal.signal(signum, handler)
+    except BaseException:
+        _restore(previous)
+        raise
+    if keep:  # a final transaction: held until release_final_hold
+        _FINAL_HOLDS.append(previous)
+    else:
+        _restore(previous)
 
 
 def _taken_as_after_the_commit(signum: int, frame: object) -> None:

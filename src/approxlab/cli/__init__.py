@@ -20,6 +20,7 @@ import sys
 import typer
 from typer._click import exceptions as click  # typer's own (vendored) click
 
+from ..atomic import release_final_hold
 from ..errors import ApproxlabError
 from . import interrupt
 from .help_option import HELP_OPTION
@@ -137,5 +138,6 @@ def main(argv: list[str] | None = None) -> None:
         if interrupt.signalled() or code in (-1, 130):
             # typer turns an interrupt inside a command into exit code 130 without a word
             code = interrupt.report(interrupt.Terminated() if code == -1 else None)
+        release_final_hold()  # the command's last writes held Ctrl-C until its end
         interrupt.end()
     raise SystemExit(code or 0)  # as click's standalone mode does, success included

@@ -168,7 +168,9 @@ def _fit(
             # the equal-energy shaders read E from the LUT: the fitted reference's own albedo
             # (None for GGX, which with_albedo integrates as before)
             table = with_albedo(table, reference_albedo(cfg.get("reference", {}), table))
-        with transaction():  # the table and its config land together
+        # the table and its config land together; then the command is done, so a signal from
+        # here on (the run record, the last lines) counts as after it (atomic.py, final)
+        with transaction(final=True):
             table_path = write_table(table, out / TABLE_NAME)
             config_path = write_text(
                 out / CONFIG_NAME, json.dumps(cfg, indent=2, sort_keys=True) + "\n"

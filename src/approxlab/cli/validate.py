@@ -146,7 +146,8 @@ def register(app: typer.Typer) -> None:
             typer.echo(line, err=True)
         # before the transaction: the costs export shaders to a scratch folder of their own
         costs, note = validation_costs(datasets)
-        with transaction(), _LazyBar(len(envs) * len(roughs) * len(scenes)) as bar:
+        # final: once the images, metrics and verdict landed, a signal no longer interrupts
+        with transaction(final=True), _LazyBar(len(envs) * len(roughs) * len(scenes)) as bar:
             result = validate(
                 datasets,
                 envs,
