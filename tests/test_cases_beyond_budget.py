@@ -69,6 +69,9 @@ def test_assessment_and_the_cheapest_per_target():
     assert (a["cheap"]["above"], a["cheap"]["above_noise"], a["cheap"]["cases"]) == (1, 0, 2)
     # a ring where the split-sum control is flagged too is unresolved, not counted
     assert a["good-small"]["rings_at"] == [] and a["good-small"]["rings_unresolved_at"] == [0.3]
+    # ... and where the detector answers at no roughness, no-ring is not shown, so not met
+    assert not a["good-small"]["met"]["no-ring"]
+    assert a["cheap"]["met"]["no-ring"]  # answered at r = 0.8, no ring
     assert a["good"]["rings_at"] == [0.8] and not a["good"]["met"]["no-ring"]
     assert a["good-small"]["met"]["normal"]  # exactly at the target meets it
     assert not a["good-small"]["met"]["per-case"]

@@ -12,7 +12,8 @@ The targets of the beyond-split-sum evaluation, each judged on the reporting map
 - ``no-ring``: the ring detector (cases/beyond_rings.py) finds no ring on its spheres at any
   roughness where the control (both split-sum variants, smooth by construction) is not flagged
   itself; at a roughness where the control is flagged the detector cannot answer, and that
-  roughness is listed as unresolved instead of counted.
+  roughness is listed as unresolved instead of counted. Where it answers at no roughness the
+  target is not met (nothing was shown).
 
 "Cheapest" orders by taps (chain reads per pixel, what a shader pays per pixel), then by the LUT's
 values per pixel lookup table (channels x texels), then by name. For a target no configuration
@@ -63,6 +64,13 @@ def _rings(records: Sequence[Mapping[str, Any]], method: str) -> tuple[list, lis
     return found, unresolved
 
 
+def _resolved(rings: Sequence[Mapping[str, Any]], method: str, unresolved: list) -> bool:
+    """Whether the detector answered for ``method`` at some roughness (one not unresolved)."""
+    tested = {r["roughness"] for r in rings if r.get("metric") == RING_METRIC}
+    tested &= {r["roughness"] for r in rings if r.get("method") == method}
+    return bool(tested - set(unresolved))
+
+
 def assess(
     means: Mapping[tuple[float, str, str], float],
     cases: Sequence[Mapping[str, Any]],
@@ -94,7 +102,9 @@ def assess(
                 band: band in worst and worst[band][0] >= need * (1.0 - _ROUNDING)
                 for band, need in GAIN_TARGETS.items()
             },
-            "no-ring": not found,
+            # established only where the detector answers: at some roughness with ring records
+            # where the control is not flagged
+            "no-ring": not found and _resolved(rings, method, unresolved),
         }
         met["all"] = all(met.values())
         out[method] = {
@@ -203,6 +213,8 @@ def _shortfall(target: str, row: Mapping[str, Any]) -> str:
     if target == "per-case":
         return f"{row['above_noise']} of {row['cases']} cases above by more than the noise"
     if target == "no-ring":
+        if not row["rings_at"]:
+            return "the detector answers at no roughness (the split-sum control is flagged)"
         return "rings at r = " + ", ".join(f"{r:g}" for r in row["rings_at"])
     missed = [t for t, ok in row["met"].items() if not ok and t != "all"]
     return "misses " + ", ".join(missed)
