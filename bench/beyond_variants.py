@@ -25,8 +25,6 @@ import argparse
 import json
 from pathlib import Path
 
-import numpy as np
-
 ROUGHNESS = (0.3, 0.6, 0.8, 1.0)
 HIGHLIGHTS = (10.0, 40.0, 70.0, 85.0)
 
@@ -62,20 +60,17 @@ def fit(out: Path, name: str, domain, norm: str, floor, executor):
     from approxlab.cases.beyond_split_sum import SWEEP_ORDER
     from approxlab.fitting.problem import LobeFitProblem
     from approxlab.fitting.sweep import sweep
-    from approxlab.fitting.table import read_table, write_table
+    from approxlab.fitting.table import read_table, with_albedo, write_table
     from approxlab.models.hybrid import HybridLobes
-    from approxlab.references.ggx import alpha_from_roughness
-    from approxlab.references.integrals import albedo
 
     path = out / f"{name}.nc"
     if path.exists():
         return read_table(path)
     model = HybridLobes(3, amplitude="equal-energy")
     problem = LobeFitProblem(model, norm=norm, chi2_floor=floor, samples=4096, method="lbfgsb")
-    table = sweep(problem, domain, seed=0, executor=executor, **SWEEP_ORDER)
-    g = domain.grid()
-    e = albedo(g["cos_theta"], alpha_from_roughness(g["roughness"]), samples=16384)
-    table["albedo"] = (domain.names, np.asarray(e, dtype=np.float64))
+    table = with_albedo(
+        sweep(problem, domain, seed=0, executor=executor, **SWEEP_ORDER), samples=16384
+    )
     write_table(table, path)
     return table
 

@@ -195,9 +195,7 @@ SWEEP_ORDER = {"continuation": "cos_theta", "direction": "descending"}
 def _fit(name, problem, domain, seed, executor, out: Path, checkpoint: Path, smoothing):
     # One table's sweep, checkpointed per config (a rerun with other settings starts afresh).
     from ..fitting.sweep import sweep
-    from ..fitting.table import write_table
-    from ..references.ggx import alpha_from_roughness
-    from ..references.integrals import albedo
+    from ..fitting.table import with_albedo, write_table
 
     start = time.perf_counter()
     table = sweep(
@@ -205,9 +203,7 @@ def _fit(name, problem, domain, seed, executor, out: Path, checkpoint: Path, smo
         checkpoint=checkpoint, resume=True, smoothing=smoothing, **SWEEP_ORDER,
     )  # fmt: skip
     if TABLES[name].amplitude == "equal-energy":
-        g = domain.grid()
-        e = albedo(g["cos_theta"], alpha_from_roughness(g["roughness"]), samples=16384)
-        table["albedo"] = (domain.names, np.asarray(e, dtype=np.float64))
+        table = with_albedo(table, samples=16384)
     table.attrs["fit_seconds"] = time.perf_counter() - start
     write_table(table, out / f"{name}.nc")
     return table
